@@ -1,0 +1,1 @@
+"""bpy-free domain code: spec, layouts, bar geometry, ground truth, benchmarks."""
