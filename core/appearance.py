@@ -35,11 +35,13 @@ def random_bar_appearance(seed: int, bar_id: int) -> dict:
     }
 
 
-def random_lighting(seed: int, hdri_files: list[str] | None = None) -> dict:
-    """An HDRI (the user's, else a built-in one) most of the time, else sky and sun."""
+def random_lighting(seed: int, hdri_files: list[str] | None = None, kind: str | None = None) -> dict:
+    """An HDRI (the user's, else a built-in one) most of the time, else sky and sun; ``kind`` forces one."""
     rng = stream(seed, "lighting")
     choices = list(hdri_files) if hdri_files else [f"builtin:{name}" for name in BUILTIN_HDRIS]
     use_sky = rng.uniform() < (0.0 if hdri_files else 0.3)
+    if kind is not None:
+        use_sky = kind == "sky"
     rotation = float(rng.uniform(0.0, 360.0))
     strength = float(rng.uniform(0.6, 1.6))
     if use_sky:
@@ -50,9 +52,10 @@ def random_lighting(seed: int, hdri_files: list[str] | None = None) -> dict:
             "rotation_deg": rotation, "strength": strength}
 
 
-def random_ground(seed: int) -> dict:
+def random_ground(seed: int, kind: str | None = None) -> dict:
     """Formwork, concrete or soil: textured at mm scale, since the ground feeds SfM its features."""
     rng = stream(seed, "ground")
-    kind = ("concrete", "plywood", "soil")[int(rng.integers(3))]
+    drawn = ("concrete", "plywood", "soil")[int(rng.integers(3))]
+    kind = kind or drawn
     return {"type": kind, "size_m": 4.0, "texture_scale": float(rng.uniform(200.0, 320.0)),
             "color_jitter": float(rng.uniform(0.0, 1.0)), "texture_offset": float(rng.uniform(0.0, 1000.0))}

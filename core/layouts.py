@@ -177,13 +177,23 @@ def _checked(p: Param, value, field: str):
 
 
 def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of_detail: str = "auto",
-              target_gsd_mm: float | None = None, hdri_files: list[str] | None = None) -> dict:
-    """The complete spec of one scene, defaults filled and validated."""
+              target_gsd_mm: float | None = None, hdri_files: list[str] | None = None,
+              ground_type: str | None = None, lighting_type: str | None = None) -> dict:
+    """The complete spec of one scene, defaults filled and validated.
+
+    ``ground_type`` and ``lighting_type`` force a choice the seed would otherwise make.
+    """
     from . import appearance, spec as spec_mod
 
     if level_of_detail not in LOD_LEVELS:
         raise UserError(f"{level_of_detail!r} is not allowed; allowed: {', '.join(LOD_LEVELS)}",
                         field="geometry.level_of_detail")
+    if ground_type is not None and ground_type not in spec_mod.GROUND_TYPES:
+        raise UserError(f"{ground_type!r} is not allowed; allowed: {', '.join(spec_mod.GROUND_TYPES)}",
+                        field="ground.type")
+    if lighting_type is not None and lighting_type not in spec_mod.LIGHTING_TYPES:
+        raise UserError(f"{lighting_type!r} is not allowed; allowed: {', '.join(spec_mod.LIGHTING_TYPES)}",
+                        field="lighting.type")
     params = resolve_params(layout, seed, overrides)
     bars = _BUILD[layout](params, stream(seed, "layout", 1))
     for i, bar in enumerate(bars, start=1):
@@ -195,8 +205,8 @@ def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of
         "layout": {"rule": layout, "params": params},
         "geometry": geometry,
         "appearance": appearance.random_steel_defaults(seed),
-        "lighting": appearance.random_lighting(seed, hdri_files),
-        "ground": appearance.random_ground(seed),
+        "lighting": appearance.random_lighting(seed, hdri_files, lighting_type),
+        "ground": appearance.random_ground(seed, ground_type),
         "capture": {},
         "bars": [{k: bar[k] for k in ("id", "role", "designation", "centerline_m", "bend_radius_m")}
                  | {"ribs": {"type": bar["rib_type"]}} for bar in bars],

@@ -1,0 +1,22 @@
+"""Rebar Synth: labelled synthetic rebar scenes in Blender.
+
+Register and unregister only.  Blender imports this package as
+``bl_ext.<repo>.rebar_synth``; the command line imports it as ``rebar_synth``.
+Nothing heavy is imported until ``register`` runs.
+"""
+
+
+def register():
+    from . import operators, panels, props
+
+    props.register()
+    operators.register()
+    panels.register()
+
+
+def unregister():
+    from . import operators, panels, props
+
+    panels.unregister()
+    operators.unregister()
+    props.unregister()

@@ -1,0 +1,164 @@
+"""Command line: ``python -m rebar_synth <command>`` (or through Blender, see scripts/blender_entry.py).
+
+User mistakes print one line ``error: <field>: <what is wrong; what is allowed>``
+and exit 2; Ctrl-C cancels cleanly with exit 130 and leaves no partial output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .core import layouts
+from .core.errors import UserError
+from .core.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
+
+EXIT_USER_ERROR = 2
+EXIT_CANCELLED = 130
+EXTENSION_DIR = Path(__file__).resolve().parent
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line and exit 2 like every other user error."""
+
+    def error(self, message: str):
+        raise UserError(f"{message} (see {self.prog} --help)", field="arguments")
+
+
+def _layout_help() -> str:
+    lines = ["layout parameters (--param NAME=VALUE; drawn from the seed when left out):"]
+    for layout, params in layouts.PARAMS.items():
+        lines.append(f"  {layout}: " + ", ".join(params))
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="rebar_synth", description="Labelled synthetic rebar scenes in Blender.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    gen = commands.add_parser("generate", help="make a spec and its Blender scene",
+                              description="Write DIR/spec.json and DIR/scene.blend from a layout rule "
+                                          "and a seed, or from a spec file.",
+                              epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    source = gen.add_mutually_exclusive_group()
+    source.add_argument("--layout", choices=layouts.LAYOUTS, help="layout rule (default: slab)")
+    source.add_argument("--spec", type=Path, help="build from this spec.json instead of a layout rule")
+    gen.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
+    gen.add_argument("--out", type=Path, required=True, help="output folder")
+    gen.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                     help="override a layout parameter (repeatable); VALUE is JSON or a bare word")
+    gen.add_argument("--level-of-detail", choices=LOD_LEVELS, help="geometry detail (default: auto, from the GSD)")
+    gen.add_argument("--gsd-mm", type=float, help="target ground sampling distance, mm per pixel "
+                                                  "(default: a phone at 0.7 m, 1024 px: 0.95)")
+    gen.add_argument("--hdri-dir", type=Path, help="folder of .hdr/.exr files to light with")
+    gen.add_argument("--ground", choices=GROUND_TYPES, help="ground material (default: drawn from the seed)")
+    gen.add_argument("--lighting", choices=LIGHTING_TYPES, help="hdri or sky (default: drawn from the seed)")
+    gen.add_argument("--no-blend", action="store_true", help="write spec.json only (no Blender needed)")
+
+    val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
+    val.add_argument("file", type=Path)
+    val.add_argument("--all", action="store_true", help="list every problem, one per line")
+
+    bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
+    bench.add_argument("--out", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md")
+    bench.add_argument("--repeats", type=int, default=3)
+    return parser
+
+
+def _parse_params(items: list[str]) -> dict:
+    params = {}
+    for item in items:
+        name, sep, raw = item.partition("=")
+        if not sep or not name:
+            raise UserError(f"{item!r} is not NAME=VALUE", field="--param")
+        try:
+            params[name] = json.loads(raw)
+        except json.JSONDecodeError:
+            params[name] = raw
+    return params
+
+
+def _hdri_files(folder: Path | None) -> list[str] | None:
+    if folder is None:
+        return None
+    if not folder.is_dir():
+        raise UserError(f"'{folder}' is not a folder", field="--hdri-dir")
+    files = sorted(str(p.resolve()) for p in folder.iterdir() if p.suffix.lower() in (".hdr", ".exr"))
+    if not files:
+        raise UserError(f"'{folder}' holds no .hdr or .exr file", field="--hdri-dir")
+    return files
+
+
+def make_spec_from_args(args) -> dict:
+    from .core import spec as spec_mod
+
+    if args.spec is not None:
+        if args.param:
+            raise UserError("layout parameters apply to --layout, not to --spec", field="--param")
+        document = spec_mod.load(args.spec)
+        geometry = document.setdefault("geometry", {}) if isinstance(document.get("geometry", {}), dict) else None
+        if geometry is not None and args.level_of_detail:
+            geometry["level_of_detail"] = args.level_of_detail
+        if geometry is not None and args.gsd_mm is not None:
+            geometry["target_gsd_mm"] = args.gsd_mm
+        return spec_mod.check(document)
+    return layouts.make_spec(args.layout or "slab", args.seed, _parse_params(args.param),
+                             level_of_detail=args.level_of_detail or "auto", target_gsd_mm=args.gsd_mm,
+                             hdri_files=_hdri_files(args.hdri_dir), ground_type=args.ground,
+                             lighting_type=args.lighting)
+
+
+def cmd_generate(args) -> int:
+    from .core import output
+    from .core.spec import dumps
+
+    if args.seed < 0 or args.seed >= 2**32:
+        raise UserError(f"{args.seed} is out of range; allowed: 0 to {2**32 - 1}", field="--seed")
+    document = make_spec_from_args(args)
+    with output.staged_folder(args.out) as staging:
+        (staging / "spec.json").write_text(dumps(document), encoding="utf-8")
+        if not args.no_blend:
+            from .scene import files
+
+            files.build_and_save(document, staging / "scene.blend", EXTENSION_DIR / "assets")
+    print(f"wrote {args.out / 'spec.json'}" + ("" if args.no_blend else f" and {args.out / 'scene.blend'}")
+          + f" ({len(document['bars'])} bars, layout {document['layout']['rule']}, seed {document['seed']})")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from .core import spec as spec_mod
+
+    document = spec_mod.load(args.file)
+    if not args.all:
+        full = spec_mod.check(document)
+        print(f"{args.file}: valid ({len(full['bars'])} bars)")
+        return 0
+    found = spec_mod.problems(spec_mod.normalize(document))
+    for line in found:
+        print(f"error: {line}", file=sys.stderr)
+    if not found:
+        print(f"{args.file}: valid")
+    return EXIT_USER_ERROR if found else 0
+
+
+def cmd_bench(args) -> int:
+    from .core import bench
+
+    bench.run(args.out, repeats=args.repeats, command=" ".join(["python -m rebar_synth"] + sys.argv[1:]))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return {"generate": cmd_generate, "validate": cmd_validate, "bench": cmd_bench}[args.command](args)
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("cancelled: nothing was written", file=sys.stderr)
+        return EXIT_CANCELLED

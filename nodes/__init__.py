@@ -1,0 +1,1 @@
+"""Builders of geometry-node and shader node groups, get-or-create by versioned name."""

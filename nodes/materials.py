@@ -1,0 +1,108 @@
+"""Shader node trees: steel with rust and stains, and the procedural grounds.
+
+One steel material serves every bar: each bar's colour, metallic, roughness,
+rust and stain amounts are read from its object's custom properties
+(Attribute node, type OBJECT), so 10 000 bars do not need 10 000 materials,
+and the materials never hold a spec's values (get-or-create stays valid).
+Textures use object-space coordinates in meters, so a scale is "per meter".
+Musgrave is gone since Blender 4.1: its fBM lives in the Noise node.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from .builder import Tree
+
+STEEL = "RebarSynth Steel v1"
+GROUNDS = {"concrete": "RebarSynth Ground Concrete v1", "plywood": "RebarSynth Ground Plywood v1",
+           "soil": "RebarSynth Ground Soil v1"}
+BAR_PROPERTIES = ("rebar_base_color", "rebar_metallic", "rebar_roughness", "rebar_rust", "rebar_stain",
+                  "rebar_texture_offset", "rebar_rust_color", "rebar_texture_scale")
+GROUND_PROPERTIES = ("ground_texture_scale", "ground_color_jitter", "ground_texture_offset")
+
+
+def _material(name: str) -> tuple[bpy.types.Material, Tree, bool]:
+    material = bpy.data.materials.get(name)
+    if material is not None:
+        return material, Tree(material.node_tree), False
+    material = bpy.data.materials.new(name)
+    if material.node_tree is None:  # before 5.0 node trees exist only after use_nodes
+        material.use_nodes = True
+    material.node_tree.nodes.clear()
+    return material, Tree(material.node_tree), True
+
+
+def _object_value(t: Tree, name: str, output: str = "Fac"):
+    return t.node("ShaderNodeAttribute", attribute_type="OBJECT", attribute_name=name).outputs[output]
+
+
+def _texture_coordinates(t: Tree, scale, offset):
+    coords = t.node("ShaderNodeTexCoord").outputs["Object"]
+    return t.vmath("ADD", t.vmath("SCALE", coords, scale=scale), offset)
+
+
+def steel_material() -> bpy.types.Material:
+    material, t, new = _material(STEEL)
+    if not new:
+        return material
+    offset = _object_value(t, "rebar_texture_offset")
+    coords = _texture_coordinates(t, _object_value(t, "rebar_texture_scale"), offset)
+    rust_color = _object_value(t, "rebar_rust_color", "Color")
+    dark_rust = t.mix(0.4, rust_color, (0.0, 0.0, 0.0, 1.0))
+    rust_noise = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 0.02, "Detail": 8.0, "Roughness": 0.65},
+                        noise_type="FBM")
+    rust_mask = t.node("ShaderNodeMapRange", {"Value": rust_noise.outputs["Fac"],
+                                              "From Min": t.math("SUBTRACT", 1.0, _object_value(t, "rebar_rust")),
+                                              "From Max": t.math("ADD", t.math("SUBTRACT", 1.0, _object_value(t, "rebar_rust")), 0.15)})
+    speckle = t.node("ShaderNodeTexVoronoi", {"Vector": coords, "Scale": 1.0})
+    rust_mask_speckled = t.math("MULTIPLY", rust_mask.outputs["Result"],
+                                t.math("ADD", 0.6, t.math("MULTIPLY", speckle.outputs["Distance"], 0.6)))
+    stain_noise = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 0.05, "Detail": 4.0})
+    stain_mask = t.math("MULTIPLY", t.math("GREATER_THAN", stain_noise.outputs["Fac"], 0.55),
+                        _object_value(t, "rebar_stain"))
+    base = _object_value(t, "rebar_base_color", "Color")
+    stained = t.mix(t.math("MULTIPLY", stain_mask, 0.7), base, (0.03, 0.03, 0.03, 1.0))
+    rust_tone = t.mix(speckle.outputs["Distance"], rust_color, dark_rust)
+    color = t.mix(rust_mask_speckled, stained, rust_tone)
+    metallic = t.mix(rust_mask_speckled, _object_value(t, "rebar_metallic"), 0.0, "FLOAT")
+    roughness = t.mix(rust_mask_speckled, _object_value(t, "rebar_roughness"), 0.95, "FLOAT")
+    # Mill scale: fine bumps give dense stereo something to match on smooth bars.
+    mill = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 6.0})
+    bump = t.node("ShaderNodeBump", {"Height": mill.outputs["Fac"], "Strength": 0.25, "Distance": 0.0005})
+    bsdf = t.node("ShaderNodeBsdfPrincipled", {"Base Color": color, "Metallic": metallic,
+                                               "Roughness": roughness, "Normal": bump})
+    t.connect(bsdf, t.node("ShaderNodeOutputMaterial").inputs["Surface"])
+    return material
+
+
+def ground_material(kind: str):
+    """High-frequency procedural grounds: their texture is what SfM registers against."""
+    material, t, new = _material(GROUNDS[kind])
+    if not new:
+        return material
+    offset = _object_value(t, "ground_texture_offset")
+    coords = _texture_coordinates(t, _object_value(t, "ground_texture_scale"),
+                                  t.node("ShaderNodeCombineXYZ", {"X": offset, "Y": t.math("MULTIPLY", offset, 0.5)}))
+    fine = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 10.0, "Roughness": 0.6},
+                  noise_type="FBM")
+    cells = t.node("ShaderNodeTexVoronoi", {"Vector": coords, "Scale": 0.4})
+    value = t.math("MULTIPLY", fine.outputs["Fac"], t.math("ADD", 0.55, t.math("MULTIPLY", cells.outputs["Distance"], 0.6)))
+    if kind == "plywood":
+        grain = t.node("ShaderNodeTexWave", {"Vector": coords, "Scale": 0.02, "Distortion": 6.0, "Detail": 4.0},
+                       wave_type="BANDS")
+        value = t.math("ADD", t.math("MULTIPLY", value, 0.5), t.math("MULTIPLY", grain.outputs["Fac"], 0.5))
+        dark, light = (0.25, 0.14, 0.06), (0.62, 0.45, 0.26)
+    elif kind == "soil":
+        dark, light = (0.05, 0.04, 0.03), (0.38, 0.30, 0.22)
+    else:
+        dark, light = (0.12, 0.12, 0.11), (0.55, 0.54, 0.50)
+    ramp = t.mix(value, dark + (1.0,), light + (1.0,))
+    shift = t.math("ADD", 0.85, t.math("MULTIPLY", _object_value(t, "ground_color_jitter"), 0.3))
+    shifted = t.mix(1.0, ramp, t.node("ShaderNodeCombineXYZ", {"X": shift, "Y": shift, "Z": shift}).outputs[0],
+                    blend_type="MULTIPLY")
+    bump = t.node("ShaderNodeBump", {"Height": value, "Strength": 0.4, "Distance": 0.001})
+    bsdf = t.node("ShaderNodeBsdfPrincipled", {"Base Color": shifted, "Roughness": 0.85,
+                                               "Normal": bump})
+    t.connect(bsdf, t.node("ShaderNodeOutputMaterial").inputs["Surface"])
+    return material

@@ -1,0 +1,80 @@
+"""Generate: build the scene of a layout rule or a spec file, replacing the previous one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+
+from ..core import layouts, spec as spec_mod
+from ..core.errors import UserError
+
+ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+
+# Which panel settings are parameters of which layout rule.
+LAYOUT_SETTINGS = {
+    "slab": ("bars_x", "bars_y", "spacing_x_m", "spacing_y_m", "chairs", "bow_m"),
+    "column": ("width_m", "height_m", "bars_per_side", "tie_spacing_m", "lap_splices", "main_designation"),
+    "wall": ("length_m", "height_m"),
+    "beam": ("length_m", "width_m", "main_designation"),
+}
+
+
+def settings_to_spec(settings) -> dict:
+    """The validated spec the panel's settings describe."""
+    if settings.source == "SPEC":
+        if not settings.spec_path:
+            raise UserError("choose a spec.json file", field="spec")
+        document = spec_mod.load(bpy.path.abspath(settings.spec_path))
+        if isinstance(document.get("geometry", {}), dict):
+            document.setdefault("geometry", {}).update(level_of_detail=settings.level_of_detail,
+                                                       target_gsd_mm=settings.target_gsd_mm)
+        return spec_mod.check(document)
+    overrides = {}
+    if not settings.params_from_seed:
+        overrides = {name: getattr(settings, name) for name in LAYOUT_SETTINGS[settings.layout]}
+    hdri_files = None
+    if settings.lighting == "HDRI":
+        folder = Path(bpy.path.abspath(settings.hdri_dir)) if settings.hdri_dir else None
+        if folder is None or not folder.is_dir():
+            raise UserError(f"'{settings.hdri_dir}' is not a folder", field="HDRI Folder")
+        hdri_files = sorted(str(p) for p in folder.iterdir() if p.suffix.lower() in (".hdr", ".exr"))
+        if not hdri_files:
+            raise UserError(f"'{folder}' holds no .hdr or .exr file", field="HDRI Folder")
+    return layouts.make_spec(
+        settings.layout, settings.seed, overrides, level_of_detail=settings.level_of_detail,
+        target_gsd_mm=settings.target_gsd_mm, hdri_files=hdri_files,
+        ground_type=None if settings.ground == "SEED" else settings.ground,
+        lighting_type={"SEED": None, "HDRI": "hdri", "SKY": "sky"}[settings.lighting])
+
+
+class REBAR_OT_generate_scene(bpy.types.Operator):
+    """Build the rebar scene from the layout rule or spec file, replacing the previous one"""
+
+    bl_idname = "rebar_synth.generate_scene"
+    bl_label = "Generate Rebar Scene"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        from ..scene import build
+
+        settings = context.scene.rebar_synth
+        window_manager = context.window_manager
+        try:
+            document = settings_to_spec(settings)
+            window_manager.progress_begin(0, 100)
+            try:
+                result = build.build(document, assets_dir=ASSETS_DIR, scene=context.scene,
+                                     progress=lambda f: window_manager.progress_update(int(100 * f)))
+            finally:
+                window_manager.progress_end()
+        except UserError as exc:
+            settings.status = f"Error: {exc}"
+            self.report({"ERROR"}, str(exc))
+            return {"CANCELLED"}
+        context.scene["rebar_synth_spec"] = spec_mod.dumps(document)
+        levels = sorted({d.level for d in result.details.values()})
+        settings.status = (f"{len(result.bar_objects)} bars, {document['layout']['rule']} seed {document['seed']}, "
+                           f"detail {'/'.join(levels)}")
+        self.report({"INFO"}, f"Rebar Synth: {settings.status}")
+        return {"FINISHED"}

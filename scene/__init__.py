@@ -1,0 +1,1 @@
+"""Blender adapters: the only non-UI code that touches bpy."""
