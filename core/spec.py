@@ -225,6 +225,8 @@ def _check_bar(bar, path: str, errs: list[str]) -> None:
     if not isinstance(designation, str) or rebar_tables.bar_size(designation) is None:
         errs.append(f"{path}.designation: {designation!r} is not a known bar size; allowed: "
                     f"{', '.join(rebar_tables.DESIGNATIONS)}")
+        if "diameter_mm" not in bar:
+            return  # the diameter would have come from the designation: one mistake, one message
     if not _number(bar.get("diameter_mm"), f"{path}.diameter_mm", 0.0, MAX_DIAMETER_MM, errs, low_open=True):
         return
     radius_m = bar["diameter_mm"] / 2000.0

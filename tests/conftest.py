@@ -1,0 +1,48 @@
+"""Shared fixtures.  Tests run real Blender through the bpy module and real files."""
+
+from __future__ import annotations
+
+import copy
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+# A small hand-written spec: two crossing bars in contact and one bent tie.
+D16_R, D13_R = 0.0159 / 2, 0.0127 / 2
+VALID_SPEC = {
+    "seed": 7,
+    "bars": [
+        {"id": 1, "role": "main", "designation": "D16", "centerline_m": [[0.0, 0.0, 0.05], [1.0, 0.0, 0.05]]},
+        {"id": 2, "role": "distribution", "designation": "D13",
+         "centerline_m": [[0.5, -0.5, 0.05 + D16_R + D13_R], [0.5, 0.5, 0.05 + D16_R + D13_R]]},
+        {"id": 3, "role": "tie", "designation": "D10",
+         "centerline_m": [[0.0, 0.3, 0.05], [0.3, 0.3, 0.05], [0.3, 0.6, 0.05]], "bend_radius_m": 0.02},
+    ],
+}
+
+
+@pytest.fixture
+def valid_spec() -> dict:
+    return copy.deepcopy(VALID_SPEC)
+
+
+def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
+    """``python -m rebar_synth ARGS`` as a user runs it."""
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([sys.executable, "-m", "rebar_synth", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=timeout, env=env)
+
+
+@pytest.fixture
+def empty_blend():
+    """A factory-fresh, empty Blender session for each test that touches bpy."""
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    yield bpy
+    bpy.ops.wm.read_factory_settings(use_empty=True)

@@ -1,0 +1,177 @@
+"""Analytic ground truth: samples on the nominal surface, area-uniform, exact distances."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+from scipy.spatial import cKDTree
+
+from rebar_synth.core import layouts, spec as spec_mod
+from rebar_synth.core.bar_geometry import Arc, Line
+from rebar_synth.core.ground_truth import BarDistance, _primitives, rib_tolerance, sample_surface
+
+
+@pytest.fixture(scope="module")
+def column_bars():
+    return spec_mod.bar_models(layouts.make_spec("column", 4))
+
+
+@pytest.fixture(scope="module")
+def small_bars():
+    """Short bars in contact and a bent tie: small enough for a dense brute-force grid."""
+    z = 0.05 + 0.0159 / 2 + 0.0127 / 2
+    return spec_mod.bar_models(spec_mod.check({"bars": [
+        {"id": 1, "role": "main", "designation": "D16", "centerline_m": [[0.0, 0.0, 0.05], [0.25, 0.0, 0.05]]},
+        {"id": 2, "role": "distribution", "designation": "D13", "centerline_m": [[0.1, -0.1, z], [0.1, 0.1, z]]},
+        {"id": 3, "role": "tie", "designation": "D10", "bend_radius_m": 0.02,
+         "centerline_m": [[0.0, 0.05, 0.05], [0.15, 0.05, 0.05], [0.15, 0.2, 0.08]]},
+    ]}))
+
+
+@pytest.mark.parametrize("layout", layouts.LAYOUTS)
+def test_samples_lie_on_the_nominal_surface_with_their_bar(layout):
+    bars = spec_mod.bar_models(layouts.make_spec(layout, 1))
+    samples = sample_surface(bars, 50_000, rng=np.random.default_rng(0))
+    ids, distance = BarDistance(bars).query(samples.points)
+    assert distance.max() < 1e-6
+    assert np.array_equal(ids, samples.bar_id)
+    assert np.allclose(np.linalg.norm(samples.normals, axis=1), 1.0)
+    roles = {b.id: spec_mod.ROLES.index(b.role) for b in bars}
+    assert all(roles[i] == r for i, r in zip(samples.bar_id[:500], samples.role[:500]))
+
+
+def test_samples_are_area_uniform_across_segments_bends_and_caps(column_bars):
+    """Counts per surface patch follow its area (chi-square), bends included."""
+    prims = _primitives(column_bars)
+    areas = np.array([p[3] for p in prims])
+    n = 400_000
+    samples = sample_surface(column_bars, n, rng=np.random.default_rng(1))
+    # Recover each sample's patch from geometry, independently of how it was drawn.
+    patch = _patch_of(samples.points, prims, column_bars)
+    observed = np.bincount(patch, minlength=len(prims))
+    expected = n * areas / areas.sum()
+    keep = expected > 20
+    chi2 = ((observed[keep] - expected[keep]) ** 2 / expected[keep]).sum()
+    p_value = stats.chi2.sf(chi2, keep.sum() - 1)
+    assert p_value > 1e-3, (chi2, keep.sum())
+
+
+def test_bends_have_more_area_outside_than_inside(column_bars):
+    """Pappus: the outer half of a bend holds phi*r*(pi*R + 2r), the inner phi*r*(pi*R - 2r)."""
+    arc = next(p for b in column_bars for p in b.pieces if isinstance(p, Arc) and b.role == "tie")
+    bar = next(b for b in column_bars if arc in b.pieces)
+    from rebar_synth.core.ground_truth import _sample_torus
+
+    points, _ = _sample_torus(arc, bar.radius, 200_000, np.random.default_rng(2))
+    rel = points - arc.center
+    in_plane = rel - np.outer(rel @ arc.normal, arc.normal)
+    outer = np.linalg.norm(in_plane, axis=1) > arc.radius
+    R, r = arc.radius, bar.radius
+    expected = (np.pi * R + 2 * r) / (2 * np.pi * R)
+    assert outer.mean() == pytest.approx(expected, abs=0.005)
+    assert expected - 0.5 > 0.02  # the test would notice a naive (u, v)-uniform sampler
+
+
+def _patch_of(points, prims, bars):
+    """Index of the patch each point lies on (nearest within 1e-6 m)."""
+    best = np.full(len(points), -1)
+    for k, (kind, index, geom, _) in enumerate(prims):
+        r = bars[index].radius
+        if kind == "cylinder":
+            w = points - geom.start
+            t = w @ geom.direction
+            radial = np.linalg.norm(w - np.outer(t, geom.direction), axis=1)
+            on = (t > -1e-9) & (t < geom.length + 1e-9) & (np.abs(radial - r) < 1e-6)
+        elif kind == "torus":
+            w = points - geom.center
+            z = w @ geom.normal
+            x, y = w @ geom.e1, w @ geom.e2
+            alpha = np.mod(np.arctan2(y, x), 2 * np.pi)
+            tube = np.hypot(np.hypot(x, y) - geom.radius, z)
+            on = (alpha <= geom.angle + 1e-9) & (np.abs(tube - r) < 1e-6)
+        else:
+            centre, normal = geom
+            w = points - centre
+            on = (np.abs(w @ normal) < 1e-9) & (np.linalg.norm(w, axis=1) <= r + 1e-9)
+        best = np.where((best < 0) & on, k, best)
+    assert (best >= 0).all()
+    return best
+
+
+def test_distances_agree_with_a_brute_force_reference(small_bars):
+    """Against the nearest point of a 0.1 mm surface grid: never below it, at most 0.15 mm above."""
+    grid, grid_ids = _surface_grid(small_bars, step=1e-4)
+    tree = cKDTree(grid)
+    rng = np.random.default_rng(3)
+    lo = np.min([b.points.min(0) for b in small_bars], axis=0) - 0.05
+    hi = np.max([b.points.max(0) for b in small_bars], axis=0) + 0.05
+    queries = np.vstack([rng.uniform(lo, hi, (3000, 3)),
+                         sample_surface(small_bars, 3000, rng=rng).points + rng.normal(0, 0.004, (3000, 3))])
+    ids, distance = BarDistance(small_bars).query(queries)
+    ref_distance, ref_index = tree.query(queries)
+    outside = ref_distance > 1e-3  # inside points: the grid cannot see the interior
+    error = ref_distance[outside] - distance[outside]
+    assert error.min() > -1e-7 and error.max() < 1.5e-4
+    assert (ids[outside] == grid_ids[ref_index[outside]]).mean() > 0.999
+
+
+def test_brute_force_over_every_chunk_matches_the_kd_tree(column_bars):
+    rng = np.random.default_rng(4)
+    queries = rng.uniform([-0.4, -0.4, -0.1], [0.4, 0.4, 1.6], (2000, 3))
+    ids_k, dist_k = BarDistance(column_bars).query(queries, k=4)
+    ids_all, dist_all = BarDistance(column_bars).query(queries, k=10_000)
+    assert np.allclose(dist_k, dist_all, atol=1e-12)
+    assert np.array_equal(ids_k, ids_all)
+
+
+def test_points_inside_the_steel_measure_to_the_nearer_wall_or_cap():
+    bars = spec_mod.bar_models(spec_mod.check({"bars": [
+        {"id": 5, "role": "main", "designation": "D32", "centerline_m": [[0, 0, 0], [1, 0, 0]]}]}))
+    r = bars[0].radius
+    ids, d = BarDistance(bars).query(np.array([[0.5, 0.0, 0.0], [0.5, 0.01, 0.0], [0.003, 0.0, 0.0],
+                                               [1.2, 0.0, 0.0], [1.1, r + 0.1, 0.0]]))
+    assert np.allclose(d, [r, r - 0.01, 0.003, 0.2, np.hypot(0.1, 0.1)])
+    assert (ids == 5).all()
+
+
+def test_rib_tolerance_is_the_highest_modelled_rib(column_bars):
+    assert rib_tolerance(column_bars) == pytest.approx(max(b.rib_height for b in column_bars))
+    plain = spec_mod.bar_models(spec_mod.check({"bars": [
+        {"id": 1, "role": "main", "designation": "D10", "centerline_m": [[0, 0, 0], [1, 0, 0]],
+         "ribs": {"type": "plain"}}]}))
+    assert rib_tolerance(plain) == 0.0
+
+
+def _surface_grid(bars, step):
+    pts, ids = [], []
+    for bar in bars:
+        r = bar.radius
+        around = np.arange(0, 2 * np.pi, step / r)
+        for piece in bar.pieces:
+            if isinstance(piece, Line):
+                helper = np.array([0, 0, 1.0]) if abs(piece.direction[2]) < 0.9 else np.array([1.0, 0, 0])
+                n1 = np.cross(piece.direction, helper)
+                n1 /= np.linalg.norm(n1)
+                n2 = np.cross(piece.direction, n1)
+                t = np.arange(0, piece.length + step, step).clip(0, piece.length)
+                ring = r * (np.outer(np.cos(around), n1) + np.outer(np.sin(around), n2))
+                pts.append((piece.start + np.outer(t, piece.direction))[:, None, :] + ring[None])
+            else:
+                phi = np.arange(0, piece.angle + step / piece.radius, step / piece.radius).clip(0, piece.angle)
+                outward = np.outer(np.cos(phi), piece.e1) + np.outer(np.sin(phi), piece.e2)
+                centre = piece.center + piece.radius * outward
+                ring = r * (np.cos(around)[None, :, None] * outward[:, None, :]
+                            + np.sin(around)[None, :, None] * piece.normal)
+                pts.append(centre[:, None, :] + ring)
+        for end, normal in ((bar.pieces[0].start, bar.pieces[0].direction), (bar.pieces[-1].end, bar.pieces[-1].direction)):
+            helper = np.array([0, 0, 1.0]) if abs(normal[2]) < 0.9 else np.array([1.0, 0, 0])
+            n1 = np.cross(normal, helper)
+            n1 /= np.linalg.norm(n1)
+            n2 = np.cross(normal, n1)
+            rho = np.arange(0, r, step)
+            disc = (rho[:, None, None] * (np.cos(around)[None, :, None] * n1 + np.sin(around)[None, :, None] * n2))
+            pts.append(end + disc)
+        count = sum(p.size // 3 for p in pts) - sum(i.size for i in ids)
+        ids.append(np.full(count, bar.id))
+    return np.concatenate([p.reshape(-1, 3) for p in pts]), np.concatenate(ids)
