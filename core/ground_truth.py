@@ -146,8 +146,8 @@ class BarDistance:
         self.tree = cKDTree(self.centre)
         self._slack = self.half.max() + self.radius.max()
 
-    def query(self, points: np.ndarray, k: int = 16) -> tuple[np.ndarray, np.ndarray]:
-        """(bar id per point, unsigned distance to the nearest bar surface in meters)."""
+    def query(self, points: np.ndarray, k: int = 16, signed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(bar id per point, distance to the nearest bar surface in meters; negative inside if ``signed``)."""
         points = np.asarray(points, dtype=float)
         k = min(k, len(self.kind))
         dist_c, idx = self.tree.query(points, k=k)
@@ -167,6 +167,8 @@ class BarDistance:
         inside = key < 0
         if inside.any():
             distance[inside] = self._inside_distance(points[inside], bar_index[inside], rho[inside])
+            if signed:
+                distance[inside] *= -1
         ids = np.array([b.id for b in self.bars], dtype=np.int32)
         return ids[bar_index], distance
 

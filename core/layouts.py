@@ -260,9 +260,16 @@ def _grid_layer(rng, *, count: int, spacing: float, length: float, designation: 
     return bars
 
 
-def _deviation_budget(params: dict, spacings: list[float], diameters: list[float], lengths: list[float]) -> dict:
-    """Default jitter, bow and rotation: together under 35 % of the clearance between neighbours."""
-    clearance = min(s - d for s, d in zip(spacings, diameters))
+def _deviation_budget(params: dict, spacings: dict[str, float], lengths: list[float]) -> dict:
+    """Default jitter, bow and rotation: together under 35 % of the clearance between neighbours.
+
+    ``spacings`` maps each spacing parameter to the diameter of the bars it spaces.
+    """
+    for name, diameter in spacings.items():
+        if params[name] <= diameter:
+            raise UserError(f"{params[name]!r} m leaves no room between bars {diameter * 1000:.1f} mm thick; "
+                            f"allowed: more than {diameter:.4f} m", field=f"layout.params.{name}")
+    clearance = min(params[name] - d for name, d in spacings.items())
     length = max(lengths)
     resolved = dict(params)
     if resolved["jitter_m"] is None:
@@ -281,7 +288,7 @@ def _slab(params: dict, rng) -> list[dict]:
     nx, ny, sx, sy = params["bars_x"], params["bars_y"], params["spacing_x_m"], params["spacing_y_m"]
     length_x = (ny - 1) * sy + 2 * params["overhang_m"]
     length_y = (nx - 1) * sx + 2 * params["overhang_m"]
-    params.update(_deviation_budget(params, [sx, sy], [dx, dy], [length_x, length_y]))
+    params.update(_deviation_budget(params, {"spacing_x_m": dx, "spacing_y_m": dy}, [length_x, length_y]))
     chair_d = _diameter_m("D10")
     if params["chairs"]:
         minimum = 2 * chair_d + default_bend_radius_m(chair_d * 1000, "chair") + chair_d / 2 + 0.005
@@ -464,7 +471,7 @@ def _wall(params: dict, rng) -> list[dict]:
     length, height = params["length_m"], params["height_m"]
     nv = int(math.floor((length - 0.1) / sv)) + 1
     nh = int(math.floor((height - 0.1) / sh)) + 1
-    params.update(_deviation_budget(params, [sv, sh], [dv, dh], [length, height]))
+    params.update(_deviation_budget(params, {"vertical_spacing_m": dv, "horizontal_spacing_m": dh}, [length, height]))
     ex, ey, ez = np.eye(3)
     bars = []
     for side in (-1.0, 1.0):

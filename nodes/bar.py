@@ -11,7 +11,7 @@ import math
 
 from .builder import Tree, get_or_create, group_io, set_menu
 
-BAR_GROUP = "RebarSynth Bar v1"
+BAR_GROUP = "RebarSynth Bar v1"  # bump the version when the tree changes
 RIB_TYPE_INDEX = {"plain": 0, "transverse": 1, "bamboo": 2, "helical": 3}
 # Transverse ribs stop short of the two longitudinal ribs, like a crescent rib.
 TRANSVERSE_SWEEP = math.radians(150.0)
@@ -77,9 +77,13 @@ def _build(group) -> None:
     t.connect(smooth, go.inputs["Geometry"])
 
 
-def _points_along(t, gi, curve):
-    points = t.node("GeometryNodeCurveToPoints", {"Curve": curve, "Length": gi.outputs["Rib Spacing"]}, mode="LENGTH")
-    return points
+def _points_along(t, gi, curve, margin):
+    """Rib positions every rib spacing, kept ``margin`` from the ends so no rib overhangs a cap."""
+    length = t.node("GeometryNodeCurveLength", {"Curve": curve}).outputs["Length"]
+    trim = t.node("GeometryNodeTrimCurve", {"Curve": curve}, mode="LENGTH")
+    t.connect(margin, trim.inputs[4])  # Start (length); the factor sockets share its name
+    t.connect(t.math("SUBTRACT", length, margin), trim.inputs[5])
+    return t.node("GeometryNodeCurveToPoints", {"Curve": trim, "Length": gi.outputs["Rib Spacing"]}, mode="LENGTH")
 
 
 def _ring_ribs(t, gi, curve, radius, tube):
@@ -87,7 +91,7 @@ def _ring_ribs(t, gi, curve, radius, tube):
     ring = t.node("GeometryNodeCurvePrimitiveCircle", {"Resolution": gi.outputs["Rib Ring Resolution"],
                                                        "Radius": radius})
     ring_mesh = t.node("GeometryNodeCurveToMesh", {"Curve": ring, "Profile Curve": tube})
-    points = _points_along(t, gi, curve)
+    points = _points_along(t, gi, curve, t.math("MULTIPLY", gi.outputs["Rib Height"], 2.0))
     instances = t.node("GeometryNodeInstanceOnPoints", {"Points": points.outputs["Points"], "Instance": ring_mesh,
                                                         "Rotation": points.outputs["Rotation"]})
     return t.node("GeometryNodeRealizeInstances", {"Geometry": instances})
@@ -109,7 +113,10 @@ def _transverse_ribs(t, gi, curve, radius, tube):
     rib_pair = t.node("GeometryNodeJoinGeometry")
     for half in halves:
         t.connect(half, rib_pair.inputs[0])
-    points = _points_along(t, gi, curve)
+    # A rib tilted by tau leans r*sin(tau) along the axis.
+    margin = t.math("ADD", t.math("MULTIPLY", radius, t.math("SINE", tilt)),
+                    t.math("MULTIPLY", gi.outputs["Rib Height"], 2.0))
+    points = _points_along(t, gi, curve, margin)
     instances = t.node("GeometryNodeInstanceOnPoints", {"Points": points.outputs["Points"], "Instance": rib_pair,
                                                         "Rotation": points.outputs["Rotation"]})
     realized = t.node("GeometryNodeRealizeInstances", {"Geometry": instances})
