@@ -19,7 +19,7 @@ from . import rebar_tables
 from .bar_geometry import unit
 from .errors import UserError
 from .rng import stream
-from .spec import LOD_LEVELS, RIB_TYPES, SCHEMA, VERSION, default_bend_radius_m
+from .spec import LOD_LEVELS, MAX_BEND_RADIUS_M, RIB_TYPES, SCHEMA, VERSION, default_bend_radius_m
 
 LAYOUTS = ("slab", "column", "wall", "beam")
 GAP_M = 2e-4  # clearance left where a real cage would have bars touching under a tie
@@ -234,11 +234,11 @@ def _bowed_line(length: float, sagitta: float, radius_m: float, segments: int = 
     Vertices lie on a circle through the ends; filleting them at 0.9 of that
     circle's radius keeps the bar smooth.  Returns (points (n, 2), inside bend radius or None).
     """
-    u = np.linspace(-length / 2, length / 2, segments + 1) if abs(sagitta) >= 2e-4 else np.array([-length / 2, length / 2])
-    if len(u) == 2:
-        return np.stack([u, np.zeros(2)], axis=1), None
     s = abs(sagitta)
-    big_r = (length ** 2 / 4 + s ** 2) / (2 * s)
+    big_r = (length ** 2 / 4 + s ** 2) / (2 * s) if s > 0 else np.inf
+    if s < 2e-4 or big_r > MAX_BEND_RADIUS_M / 2:  # too slight to matter: keep the bar straight
+        return np.array([[-length / 2, 0.0], [length / 2, 0.0]]), None
+    u = np.linspace(-length / 2, length / 2, segments + 1)
     v = np.sqrt(big_r ** 2 - u ** 2) - (big_r - s)
     return np.stack([u, np.sign(sagitta) * v], axis=1), 0.9 * big_r - radius_m
 

@@ -1,0 +1,110 @@
+"""The extension: clean register/unregister, the operator, and the built zip installed into Blender."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _registered(bpy) -> dict:
+    def operator_exists():
+        try:
+            bpy.ops.rebar_synth.generate_scene.get_rna_type()
+            return True
+        except KeyError:
+            return False
+
+    return {
+        "operator": operator_exists(),
+        "panel": bpy.types.Panel.bl_rna_get_subclass_py("VIEW3D_PT_rebar_synth_generate") is not None,
+        "settings": bpy.types.PropertyGroup.bl_rna_get_subclass_py("RebarSynthSettings") is not None,
+        "scene property": hasattr(bpy.types.Scene, "rebar_synth"),
+    }
+
+
+def _handler_counts(bpy) -> dict:
+    return {name: len(getattr(bpy.app.handlers, name)) for name in dir(bpy.app.handlers)
+            if isinstance(getattr(bpy.app.handlers, name), list)}
+
+
+def test_register_and_unregister_twice_leave_nothing_behind(empty_blend):
+    bpy = empty_blend
+    import rebar_synth
+
+    handlers = _handler_counts(bpy)
+    assert not any(_registered(bpy).values())
+    for _ in range(2):
+        rebar_synth.register()
+        assert all(_registered(bpy).values())
+        rebar_synth.unregister()
+        assert not any(_registered(bpy).values()), _registered(bpy)
+        assert _handler_counts(bpy) == handlers
+
+
+def test_the_operator_builds_and_rebuilds_from_the_panel_settings(empty_blend):
+    bpy = empty_blend
+    import rebar_synth
+
+    rebar_synth.register()
+    try:
+        settings = bpy.context.scene.rebar_synth
+        settings.layout = "column"
+        settings.params_from_seed = False
+        settings.bars_per_side = 4
+        settings.height_m = 0.8
+        assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+        first = len(bpy.data.collections["Rebar Synth Bars"].objects)
+        assert sum(o["rebar_role"] == "main" for o in bpy.data.collections["Rebar Synth Bars"].objects) == 12
+        settings.bars_per_side = 3
+        assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+        assert len(bpy.data.collections["Rebar Synth Bars"].objects) < first
+        assert "bars, column seed 0" in settings.status
+        settings.source = "SPEC"
+        settings.spec_path = "/nonexistent/spec.json"
+        with pytest.raises(RuntimeError, match="spec: no such file"):  # bpy raises an operator's ERROR report
+            bpy.ops.rebar_synth.generate_scene()
+        assert settings.status.startswith("Error: spec: no such file")
+    finally:
+        rebar_synth.unregister()
+
+
+INSTALLED_CHECK = textwrap.dedent("""
+    import sys, bpy
+    zip_path, user_dir = sys.argv[-2:]
+    assert bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
+                                                    enable_on_install=True) == {"FINISHED"}
+    module = sys.modules["bl_ext.user_default.rebar_synth"]
+    assert module.__file__.startswith(user_dir), module.__file__
+    bpy.context.scene.rebar_synth.layout = "wall"
+    assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+    operator_module = type(bpy.context.scene.rebar_synth).__module__
+    assert operator_module.startswith("bl_ext.user_default.rebar_synth"), operator_module
+    bars = bpy.data.collections["Rebar Synth Bars"].objects
+    print("INSTALLED-OK", len(bars), bpy.context.scene.rebar_synth.status)
+""")
+
+
+def test_the_built_zip_installs_as_an_extension_and_its_operator_runs(tmp_path):
+    """Blender's own extension tool builds and validates the zip; the installed copy runs."""
+    build = subprocess.run([sys.executable, str(REPO / "scripts" / "build_extension.py"), "--out", str(tmp_path)],
+                           capture_output=True, text=True, timeout=900)
+    assert build.returncode == 0, build.stdout + build.stderr
+    zip_path = Path(build.stdout.strip().splitlines()[-1])
+    assert zip_path.is_file() and zip_path.name == "rebar_synth-0.1.0.zip"
+    user_dir = tmp_path / "blender_user"
+    script = tmp_path / "check_installed.py"
+    script.write_text(INSTALLED_CHECK)
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user_dir))
+    run = subprocess.run([sys.executable, str(script), str(zip_path), str(user_dir)], capture_output=True,
+                         text=True, timeout=600, env=env, cwd=tmp_path)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "INSTALLED-OK" in run.stdout
+    site = user_dir / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
+    assert (site / "scipy").is_dir() and (site / "tqdm").is_dir()  # the wheels came with the zip
