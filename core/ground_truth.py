@@ -26,9 +26,19 @@ class SurfaceSamples:
     role: np.ndarray  # (N,) int32, index into spec.ROLES
 
 
-def rib_tolerance(bars: list[BarModel]) -> float:
-    """How far ribs stand out of the nominal surface (m): the largest rib height present."""
-    return max((b.rib_height for b in bars if b.rib_type != "plain"), default=0.0)
+def rib_tolerance(bars: list[BarModel], level: str | None = None, gsd: float | None = None) -> float:
+    """How far ribs stand out of the nominal surface (m): the largest rib height present.
+
+    With a level of detail (and GSD), only ribs that level models as geometry count.
+    """
+    from . import lod
+
+    def modelled(bar: BarModel) -> bool:
+        if bar.rib_type == "plain":
+            return False
+        return level is None or lod.resolve(level, gsd or 1.0, bar.radius, bar.rib_height, bar.rib_type).ribs
+
+    return max((b.rib_height for b in bars if modelled(b)), default=0.0)
 
 
 def _frame(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -72,7 +72,6 @@ class REBAR_OT_generate_scene(bpy.types.Operator):
             settings.status = f"Error: {exc}"
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        context.scene["rebar_synth_spec"] = spec_mod.dumps(document)
         levels = sorted({d.level for d in result.details.values()})
         settings.status = (f"{len(result.bar_objects)} bars, {document['layout']['rule']} seed {document['seed']}, "
                            f"detail {'/'.join(levels)}")

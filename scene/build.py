@@ -14,7 +14,8 @@ import numpy as np
 
 from ..core import lod
 from ..core.bar_geometry import fillets
-from ..core.spec import BarModel, bar_models
+from ..core.ground_truth import rib_tolerance
+from ..core.spec import BarModel, bar_models, dumps
 from ..nodes.bar import RIB_TYPE_INDEX, bar_group
 from ..nodes.materials import ground_material, steel_material
 from . import lighting
@@ -82,6 +83,8 @@ def build(spec: dict, *, assets_dir: Path, scene: bpy.types.Scene | None = None,
             progress((k + 1) / len(models))
     result.ground = _ground(spec["ground"], models, env_coll)
     lighting.apply(spec["lighting"], scene, env_coll, assets_dir)
+    scene["rebar_synth_spec"] = dumps(spec)  # the .blend carries the spec that made it
+    scene["rebar_synth_rib_tolerance_m"] = rib_tolerance(models, geometry["level_of_detail"], gsd)
     return result
 
 

@@ -33,6 +33,8 @@ def apply(light: dict, scene: bpy.types.Scene, collection, assets_dir: Path) -> 
     output = t.node("ShaderNodeOutputWorld")
     if light["type"] == "hdri":
         image = bpy.data.images.load(str(hdri_path(light["file"], assets_dir)), check_existing=True)
+        if light["file"].startswith("builtin:") and not image.packed_file:
+            image.pack()  # a few KB: the saved .blend keeps its light wherever it is opened
         mapping = t.node("ShaderNodeMapping", {"Vector": t.node("ShaderNodeTexCoord").outputs["Generated"],
                                                "Rotation": (0.0, 0.0, math.radians(light["rotation_deg"]))})
         environment = t.node("ShaderNodeTexEnvironment", {"Vector": mapping}, image=image)

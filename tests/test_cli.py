@@ -15,13 +15,18 @@ from conftest import REPO, run_cli
 
 
 def _bars_in_blend(blend: Path) -> list[tuple[str, int]]:
-    """Open the saved file in a fresh Blender and list its bars (name, stored id)."""
+    """Open the saved file in a fresh Blender and list its bars (name, stored id).
+
+    Also checks the file carries the spec it was built from.
+    """
     code = ("import bpy, json, sys; bpy.ops.wm.open_mainfile(filepath=sys.argv[1]); "
-            "print(json.dumps(sorted((o.name, o['rebar_id']) for o in "
-            "bpy.data.collections['Rebar Synth Bars'].objects)))")
+            "print(json.dumps([bpy.context.scene['rebar_synth_spec'], sorted((o.name, o['rebar_id']) for o in "
+            "bpy.data.collections['Rebar Synth Bars'].objects)]))")
     out = subprocess.run([sys.executable, "-c", code, str(blend)], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    return [tuple(x) for x in json.loads(out.stdout.strip().splitlines()[-1])]
+    spec_text, bars = json.loads(out.stdout.strip().splitlines()[-1])
+    assert spec_text == (blend.parent / "spec.json").read_text()
+    return [tuple(x) for x in bars]
 
 
 def test_generate_writes_the_spec_and_the_blend(tmp_path):

@@ -141,6 +141,8 @@ def test_rib_tolerance_is_the_highest_modelled_rib(column_bars):
         {"id": 1, "role": "main", "designation": "D10", "centerline_m": [[0, 0, 0], [1, 0, 0]],
          "ribs": {"type": "plain"}}]}))
     assert rib_tolerance(plain) == 0.0
+    assert rib_tolerance(column_bars, "plain") == 0.0  # ribs not modelled: nothing stands out
+    assert rib_tolerance(column_bars, "auto", 2e-4) == pytest.approx(max(b.rib_height for b in column_bars))
 
 
 def _surface_grid(bars, step):
