@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from .bar_geometry import Arc, Line, unit
 from .spec import ROLES, BarModel
 
-CHUNK_M = 0.1  # longest piece of centreline per KD-tree entry
+CHUNK_M = 0.1  # longest piece of centreline one exact distance covers
 
 
 @dataclass
@@ -129,10 +129,15 @@ _SAMPLERS = {"cylinder": _sample_cylinder, "torus": _sample_torus, "cap": _sampl
 class BarDistance:
     """Nearest bar and distance to its nominal surface for many query points.
 
-    The centrelines are cut into chunks of at most CHUNK_M; a KD-tree over
-    chunk centres gives candidates, and a bound on what any other chunk could
-    offer certifies the answer (uncertified points fall back to every chunk).
+    The centrelines are cut into chunks (lines, arcs) of at most CHUNK_M and
+    sampled every ``spacing``; a KD-tree over the samples names the candidate
+    chunks of each point and exact distances decide among them.  Any chunk
+    not named has all samples beyond the K-th neighbour, so it is at least
+    that far minus half the spacing: points whose answer beats that bound are
+    certified, the rest are checked against every chunk.
     """
+
+    STAGES = (6, 32)  # neighbours asked for; points left uncertain move to the next stage
 
     def __init__(self, bars: list[BarModel]):
         self.bars = bars
@@ -150,28 +155,76 @@ class BarDistance:
         self.arc_radius = np.array([r[6] for r in rows])
         self.free_start = np.array([r[7] for r in rows])
         self.free_end = np.array([r[8] for r in rows])
-        self.centre = np.array([r[9] for r in rows])
-        self.half = np.array([r[10] for r in rows])
         self.radius = np.array([b.radius for b in bars])
-        self.tree = cKDTree(self.centre)
-        self._slack = self.half.max() + self.radius.max()
+        self.ids = np.array([b.id for b in bars], dtype=np.int32)
+        self.spacing = min(0.002, float(self.radius.min()))
+        self._largest_radius = float(self.radius.max())
+        samples, owner = self._centreline_samples()
+        self.tree = cKDTree(samples)
+        self.sample_chunk = owner
 
-    def query(self, points: np.ndarray, k: int = 16, signed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def _centreline_samples(self):
+        pts, owner = [], []
+        for c in range(len(self.kind)):
+            if self.kind[c] == 0:
+                n = max(1, int(np.ceil(self.extent[c] / self.spacing)))
+                t = np.linspace(0.0, self.extent[c], n + 1)
+                pts.append(self.origin[c] + t[:, None] * self.axis1[c])
+            else:
+                n = max(1, int(np.ceil(self.extent[c] * self.arc_radius[c] / self.spacing)))
+                phi = np.linspace(0.0, self.extent[c], n + 1)[:, None]
+                pts.append(self.origin[c] + self.arc_radius[c] * (np.cos(phi) * self.axis1[c] + np.sin(phi) * self.axis2[c]))
+            owner.append(np.full(len(pts[-1]), c))
+        return np.concatenate(pts), np.concatenate(owner)
+
+    def query(self, points: np.ndarray, signed: bool = False, workers: int = -1) -> tuple[np.ndarray, np.ndarray]:
         """(bar id per point, distance to the nearest bar surface in meters; negative inside if ``signed``)."""
         points = np.asarray(points, dtype=float)
-        k = min(k, len(self.kind))
-        dist_c, idx = self.tree.query(points, k=k)
-        dist_c, idx = dist_c.reshape(len(points), k), idx.reshape(len(points), k)
-        key, rho, chunk = self._best(points, idx)
-        uncertain = key > dist_c[:, -1] - self._slack
-        if k < len(self.kind) and uncertain.any():
-            everything = np.arange(len(self.kind))
-            batch = max(1, 2_000_000 // len(everything))  # keeps the candidate arrays near 50 MB
-            todo = np.nonzero(uncertain)[0]
-            for start in range(0, len(todo), batch):
-                sel = todo[start:start + batch]
-                cand = np.broadcast_to(everything, (len(sel), len(everything)))
-                key[sel], rho[sel], chunk[sel] = self._best(points[sel], cand)
+        key, rho, chunk = np.full(len(points), np.inf), np.empty(len(points)), np.zeros(len(points), dtype=np.int64)
+        todo = np.arange(len(points))
+        for k in self.STAGES:
+            k = min(k, len(self.sample_chunk))
+            key[todo], rho[todo], chunk[todo], certain = self._nearest_candidates(points[todo], k, workers)
+            todo = todo[~certain]
+            if not len(todo) or k == len(self.sample_chunk):
+                break
+        if len(todo):
+            key[todo], rho[todo], chunk[todo] = self._against_every_chunk(points[todo])
+        return self._finish(points, key, rho, chunk, signed)
+
+    def _nearest_candidates(self, points, k, workers):
+        """Best of the chunks owning the k nearest samples, and whether no other chunk can beat it.
+
+        A chunk without one of those samples has its centreline at least d_k - spacing/2 away,
+        so its signed key is at least that minus the largest bar radius.
+        """
+        n = len(points)
+        dist_k, idx = self.tree.query(points, k=k, workers=workers)
+        dist_k, idx = dist_k.reshape(n, k), idx.reshape(n, k)
+        cand = np.sort(self.sample_chunk[idx], axis=1)
+        keep = np.ones_like(cand, dtype=bool)
+        keep[:, 1:] = cand[:, 1:] != cand[:, :-1]
+        key, rho, chunk = self._best_of_pairs(points, np.nonzero(keep)[0], cand[keep], n)
+        certain = key <= dist_k[:, -1] - self.spacing / 2 - self._largest_radius
+        return key, rho, chunk, certain
+
+    def query_exhaustive(self, points: np.ndarray, signed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The same answer from every chunk: the brute-force reference of ``query``."""
+        points = np.asarray(points, dtype=float)
+        return self._finish(points, *self._against_every_chunk(points), signed)
+
+    def _against_every_chunk(self, points):
+        everything = np.arange(len(self.kind))
+        key, rho, chunk = np.empty(len(points)), np.empty(len(points)), np.empty(len(points), dtype=np.int64)
+        batch = max(1, 2_000_000 // len(everything))
+        for start in range(0, len(points), batch):
+            sel = slice(start, start + batch)
+            m = len(points[sel])
+            pair_rows = np.repeat(np.arange(m), len(everything))
+            key[sel], rho[sel], chunk[sel] = self._best_of_pairs(points[sel], pair_rows, np.tile(everything, m), m)
+        return key, rho, chunk
+
+    def _finish(self, points, key, rho, chunk, signed):
         bar_index = self.bar[chunk]
         distance = np.abs(key)
         inside = key < 0
@@ -179,43 +232,48 @@ class BarDistance:
             distance[inside] = self._inside_distance(points[inside], bar_index[inside], rho[inside])
             if signed:
                 distance[inside] *= -1
-        ids = np.array([b.id for b in self.bars], dtype=np.int32)
-        return ids[bar_index], distance
+        return self.ids[bar_index], distance
 
-    def _best(self, points, cand):
-        key, rho = self._keys(points[:, None, :], cand)
-        col = np.argmin(key, axis=1)
-        row = np.arange(len(points))
-        return key[row, col], rho[row, col], cand[row, col]
+    def _best_of_pairs(self, points, rows, chunks, n):
+        """Per point, the candidate chunk with the smallest signed key (``rows`` ascending, every row present)."""
+        key, rho = self._keys(points[rows], chunks)
+        starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+        row_min = np.minimum.reduceat(key, starts)
+        minimal = np.flatnonzero(key == np.repeat(row_min, np.diff(np.r_[starts, len(key)])))
+        best = minimal[np.r_[True, rows[minimal][1:] != rows[minimal][:-1]]]
+        return key[best], rho[best], chunks[best]
 
     def _keys(self, p, c):
-        """Signed surface distance per candidate: negative inside the steel (then r - rho)."""
+        """Signed surface distance per (point, chunk) pair: negative inside the steel (then r - rho)."""
+        key, rho = np.empty(len(c)), np.empty(len(c))
+        lines = self.kind[c] == 0
+        for mask, fn in ((lines, self._line_rho), (~lines, self._arc_rho)):
+            if mask.any():
+                rho[mask], over = fn(p[mask], c[mask])
+                r = self.radius[self.bar[c[mask]]]
+                radial = np.sqrt(np.maximum(rho[mask] ** 2 - over ** 2, 0.0))
+                capped = np.sqrt(np.maximum(radial - r, 0.0) ** 2 + over ** 2)
+                key[mask] = np.where(over > 0, capped, rho[mask] - r)
+        return key, rho
+
+    def _line_rho(self, p, c):
         w = p - self.origin[c]
-        a1, a2, ext = self.axis1[c], self.axis2[c], self.extent[c]
-        # Lines: axis1 is the direction.
-        s = np.einsum("...j,...j->...", w, a1)
+        a1, ext = self.axis1[c], self.extent[c]
+        s = np.einsum("ij,ij->i", w, a1)
         t = np.clip(s, 0.0, ext)
-        line_rho = np.linalg.norm(w - t[..., None] * a1, axis=-1)
+        rho = np.linalg.norm(w - t[:, None] * a1, axis=1)
         over = np.where(self.free_start[c], np.maximum(-s, 0.0), 0.0) + \
             np.where(self.free_end[c], np.maximum(s - ext, 0.0), 0.0)
-        # Arcs: axis1 = e1, axis2 = e2, origin = centre.
-        x = s
-        y = np.einsum("...j,...j->...", w, a2)
-        alpha = np.mod(np.arctan2(y, x), 2 * np.pi)
-        beyond = alpha > ext
+        return rho, over
+
+    def _arc_rho(self, p, c):
+        w = p - self.origin[c]
+        a1, a2, ext = self.axis1[c], self.axis2[c], self.extent[c]
+        alpha = np.mod(np.arctan2(np.einsum("ij,ij->i", w, a2), np.einsum("ij,ij->i", w, a1)), 2 * np.pi)
         nearer_end = np.where(alpha - ext < 2 * np.pi - alpha, ext, 0.0)
-        beta = np.where(beyond, nearer_end, alpha)
-        R = self.arc_radius[c]
-        q = (np.cos(beta)[..., None] * a1 + np.sin(beta)[..., None] * a2) * R[..., None]
-        arc_rho = np.linalg.norm(w - q, axis=-1)
-        is_line = self.kind[c] == 0
-        rho = np.where(is_line, line_rho, arc_rho)
-        over = np.where(is_line, over, 0.0)
-        r = self.radius[self.bar[c]]
-        radial = np.sqrt(np.maximum(rho ** 2 - over ** 2, 0.0))
-        capped = np.sqrt(np.maximum(radial - r, 0.0) ** 2 + over ** 2)
-        key = np.where(over > 0, capped, rho - r)
-        return key, rho
+        beta = np.where(alpha > ext, nearer_end, alpha)
+        q = (np.cos(beta)[:, None] * a1 + np.sin(beta)[:, None] * a2) * self.arc_radius[c][:, None]
+        return np.linalg.norm(w - q, axis=1), np.zeros(len(c))
 
     def _inside_distance(self, points, bar_index, rho):
         """Inside the steel: nearer of the side wall (r - rho) and the end caps."""
@@ -241,8 +299,7 @@ def _chunks(piece, index: int, first: bool, last: bool):
         for k in range(n):
             start = piece.start + piece.direction * (k * step)
             rows.append((0, index, start, piece.direction, np.zeros(3), step, 0.0,
-                         first and k == 0, last and k == n - 1,
-                         start + piece.direction * step / 2, step / 2))
+                         first and k == 0, last and k == n - 1))
     else:
         n = max(1, int(np.ceil(piece.angle * piece.radius / CHUNK_M)))
         step = piece.angle / n
@@ -250,8 +307,5 @@ def _chunks(piece, index: int, first: bool, last: bool):
             phi = k * step
             e1 = np.cos(phi) * piece.e1 + np.sin(phi) * piece.e2
             e2 = -np.sin(phi) * piece.e1 + np.cos(phi) * piece.e2
-            a, b = piece.point(phi), piece.point(phi + step)
-            mid = piece.point(phi + step / 2)
-            half = max(np.linalg.norm(a - mid), np.linalg.norm(b - mid))
-            rows.append((1, index, piece.center, e1, e2, step, piece.radius, False, False, mid, half))
+            rows.append((1, index, piece.center, e1, e2, step, piece.radius, False, False))
     return rows

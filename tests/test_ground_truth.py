@@ -118,9 +118,12 @@ def test_distances_agree_with_a_brute_force_reference(small_bars):
 
 def test_brute_force_over_every_chunk_matches_the_kd_tree(column_bars):
     rng = np.random.default_rng(4)
-    queries = rng.uniform([-0.4, -0.4, -0.1], [0.4, 0.4, 1.6], (2000, 3))
-    ids_k, dist_k = BarDistance(column_bars).query(queries, k=4)
-    ids_all, dist_all = BarDistance(column_bars).query(queries, k=10_000)
+    surface = sample_surface(column_bars, 2000, rng=rng).points
+    queries = np.vstack([rng.uniform([-0.4, -0.4, -0.1], [0.4, 0.4, 1.6], (2000, 3)),
+                         surface + rng.normal(0, 0.003, surface.shape)])
+    distance = BarDistance(column_bars)
+    ids_k, dist_k = distance.query(queries, signed=True)
+    ids_all, dist_all = distance.query_exhaustive(queries, signed=True)
     assert np.allclose(dist_k, dist_all, atol=1e-12)
     assert np.array_equal(ids_k, ids_all)
 
