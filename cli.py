@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -42,20 +43,15 @@ def build_parser() -> argparse.ArgumentParser:
                               description="Write DIR/spec.json and DIR/scene.blend from a layout rule "
                                           "and a seed, or from a spec file.",
                               epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
-    source = gen.add_mutually_exclusive_group()
-    source.add_argument("--layout", choices=layouts.LAYOUTS, help="layout rule (default: slab)")
-    source.add_argument("--spec", type=Path, help="build from this spec.json instead of a layout rule")
-    gen.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
-    gen.add_argument("--out", type=Path, required=True, help="output folder")
-    gen.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                     help="override a layout parameter (repeatable); VALUE is JSON or a bare word")
-    gen.add_argument("--level-of-detail", choices=LOD_LEVELS, help="geometry detail (default: auto, from the GSD)")
-    gen.add_argument("--gsd-mm", type=float, help="target ground sampling distance, mm per pixel "
-                                                  "(default: a phone at 0.7 m, 1024 px: 0.95)")
-    gen.add_argument("--hdri-dir", type=Path, help="folder of .hdr/.exr files to light with")
-    gen.add_argument("--ground", choices=GROUND_TYPES, help="ground material (default: drawn from the seed)")
-    gen.add_argument("--lighting", choices=LIGHTING_TYPES, help="hdri or sky (default: drawn from the seed)")
+    _scene_arguments(gen)
     gen.add_argument("--no-blend", action="store_true", help="write spec.json only (no Blender needed)")
+
+    sample = commands.add_parser("sample", help="render and reconstruct one labelled sample",
+                                 description="spec -> scene -> cameras -> renders -> reconstruction -> labels, "
+                                             "written to DIR as one complete folder.",
+                                 epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    _scene_arguments(sample)
+    _capture_arguments(sample)
 
     val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
     val.add_argument("file", type=Path)
@@ -65,6 +61,66 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md")
     bench.add_argument("--repeats", type=int, default=3)
     return parser
+
+
+def _scene_arguments(parser) -> None:
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--layout", choices=layouts.LAYOUTS, help="layout rule (default: slab)")
+    source.add_argument("--spec", type=Path, help="build from this spec.json instead of a layout rule")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a layout parameter (repeatable); VALUE is JSON or a bare word")
+    parser.add_argument("--level-of-detail", choices=LOD_LEVELS, help="geometry detail (default: auto, from the GSD)")
+    parser.add_argument("--gsd-mm", type=float, help="target ground sampling distance, mm per pixel "
+                                                     "(default: from the capture, or a phone at 0.7 m, 1024 px)")
+    parser.add_argument("--hdri-dir", type=Path, help="folder of .hdr/.exr files to light with")
+    parser.add_argument("--ground", choices=GROUND_TYPES, help="ground material (default: drawn from the seed)")
+    parser.add_argument("--lighting", choices=LIGHTING_TYPES, help="hdri or sky (default: drawn from the seed)")
+
+
+def _capture_arguments(parser) -> None:
+    from .core.cameras import SAMPLERS
+    from .core.render_presets import PRESETS
+    from .pipeline import MODES
+
+    parser.add_argument("--mode", default="depth", choices=MODES, help="reconstruction mode (default: depth)")
+    parser.add_argument("--views", type=int, default=48, help="camera views (default 48, the paper's 48-79)")
+    parser.add_argument("--resolution", default="640x480", help="WxH in pixels (default 640x480)")
+    parser.add_argument("--preset", default="draft", choices=tuple(PRESETS), help="render preset (default: draft)")
+    parser.add_argument("--sampler", default="orbit", choices=SAMPLERS, help="camera sampler (default: orbit)")
+    parser.add_argument("--distance", help="camera distance in m, NEAR-FAR or one value "
+                                           "(default: 0.6-0.8, columns 0.3-0.5)")
+    parser.add_argument("--images", action=argparse.BooleanOptionalAction, default=None,
+                        help="render beauty images (default: yes, except in mesh mode)")
+    parser.add_argument("--image-format", default="png", choices=("png", "jpeg"))
+
+
+def _resolution(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise UserError(f"{text!r} is not WxH; allowed: e.g. 640x480", field="--resolution")
+    return int(width), int(height)
+
+
+def _distance(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        parts = [float(p) for p in text.split("-")] if "-" in text.strip("-") else [float(text)] * 2
+    except ValueError:
+        parts = []
+    if len(parts) != 2:
+        raise UserError(f"{text!r} is not a distance; allowed: meters as NEAR-FAR or one value", field="--distance")
+    return parts[0], parts[1]
+
+
+def sample_options(args):
+    from .pipeline import SampleOptions
+
+    return SampleOptions(mode=args.mode, views=args.views, resolution=_resolution(args.resolution),
+                         preset=args.preset, sampler=args.sampler, distance_m=_distance(args.distance),
+                         images=args.images, image_format=args.image_format).check()
 
 
 def _parse_params(items: list[str]) -> dict:
@@ -128,6 +184,21 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def cmd_sample(args) -> int:
+    from tqdm import tqdm
+
+    from .pipeline import run_sample
+
+    options = sample_options(args)
+    document = make_spec_from_args(args)
+    with tqdm(desc="sample", bar_format="{desc}: {elapsed} {postfix}", leave=False) as bar:
+        metrics = run_sample(document, options, args.out, progress=lambda what: bar.set_postfix_str(what))
+    labels = metrics["labels"]
+    print(f"wrote {args.out}: {metrics['points']:,} points ({labels['rebar_points']:,} on {labels['instances']} bars), "
+          f"{options.views} views, mode {options.mode}, {metrics['total_seconds']:.1f} s")
+    return 0
+
+
 def cmd_validate(args) -> int:
     from .core import spec as spec_mod
 
@@ -152,10 +223,16 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return {"generate": cmd_generate, "validate": cmd_validate, "bench": cmd_bench}[args.command](args)
+        signal.signal(signal.SIGTERM, _interrupt)  # a terminated worker cleans up like Ctrl-C
+        commands = {"generate": cmd_generate, "sample": cmd_sample, "validate": cmd_validate, "bench": cmd_bench}
+        return commands[args.command](args)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

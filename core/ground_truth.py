@@ -155,6 +155,8 @@ class BarDistance:
         self.arc_radius = np.array([r[6] for r in rows])
         self.free_start = np.array([r[7] for r in rows])
         self.free_end = np.array([r[8] for r in rows])
+        self.centre_tree = cKDTree(np.array([r[9] for r in rows]))
+        self._chunk_reach = max(r[10] for r in rows)
         self.radius = np.array([b.radius for b in bars])
         self.ids = np.array([b.id for b in bars], dtype=np.int32)
         self.spacing = min(0.002, float(self.radius.min()))
@@ -177,20 +179,45 @@ class BarDistance:
             owner.append(np.full(len(pts[-1]), c))
         return np.concatenate(pts), np.concatenate(owner)
 
-    def query(self, points: np.ndarray, signed: bool = False, workers: int = -1) -> tuple[np.ndarray, np.ndarray]:
-        """(bar id per point, distance to the nearest bar surface in meters; negative inside if ``signed``)."""
+    def query(self, points: np.ndarray, signed: bool = False, workers: int = -1,
+              exact_within: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(bar id per point, distance to the nearest bar surface in meters; negative inside if ``signed``).
+
+        Exact everywhere by default.  With ``exact_within``, points farther than that from every
+        bar get the distance to the chunk of their nearest centreline sample instead: off by at
+        most ``spacing / 2`` (1 mm) plus the difference of the bars' radii, possibly naming a
+        neighbouring bar, and much faster (labels need exactness only near their threshold).
+        """
         points = np.asarray(points, dtype=float)
         key, rho, chunk = np.full(len(points), np.inf), np.empty(len(points)), np.zeros(len(points), dtype=np.int64)
         todo = np.arange(len(points))
+        if exact_within is not None:
+            near, nearest = self.tree.query(points, k=1, workers=workers)
+            far = np.nonzero(near - self._largest_radius > exact_within + self.spacing)[0]
+            if len(far):
+                key[far], rho[far] = self._keys(points[far], self.sample_chunk[nearest[far]])
+                chunk[far] = self.sample_chunk[nearest[far]]
+                todo = np.nonzero(near - self._largest_radius <= exact_within + self.spacing)[0]
         for k in self.STAGES:
             k = min(k, len(self.sample_chunk))
             key[todo], rho[todo], chunk[todo], certain = self._nearest_candidates(points[todo], k, workers)
             todo = todo[~certain]
             if not len(todo) or k == len(self.sample_chunk):
                 break
+        if len(todo):  # far from every bar: chunk centres bound the rest more tightly than samples do
+            key[todo], rho[todo], chunk[todo], certain = self._nearest_chunks(points[todo], workers)
+            todo = todo[~certain]
         if len(todo):
             key[todo], rho[todo], chunk[todo] = self._against_every_chunk(points[todo])
         return self._finish(points, key, rho, chunk, signed)
+
+    def _nearest_chunks(self, points, workers, k: int = 16):
+        n, k = len(points), min(k, len(self.kind))
+        dist_k, idx = self.centre_tree.query(points, k=k, workers=workers)
+        dist_k, idx = dist_k.reshape(n, k), idx.reshape(n, k)
+        key, rho, chunk = self._best_of_pairs(points, np.repeat(np.arange(n), k), idx.ravel(), n)
+        certain = key <= dist_k[:, -1] - self._chunk_reach - self._largest_radius
+        return key, rho, chunk, certain | (k == len(self.kind))
 
     def _nearest_candidates(self, points, k, workers):
         """Best of the chunks owning the k nearest samples, and whether no other chunk can beat it.
@@ -299,7 +326,7 @@ def _chunks(piece, index: int, first: bool, last: bool):
         for k in range(n):
             start = piece.start + piece.direction * (k * step)
             rows.append((0, index, start, piece.direction, np.zeros(3), step, 0.0,
-                         first and k == 0, last and k == n - 1))
+                         first and k == 0, last and k == n - 1, start + piece.direction * step / 2, step / 2))
     else:
         n = max(1, int(np.ceil(piece.angle * piece.radius / CHUNK_M)))
         step = piece.angle / n
@@ -307,5 +334,7 @@ def _chunks(piece, index: int, first: bool, last: bool):
             phi = k * step
             e1 = np.cos(phi) * piece.e1 + np.sin(phi) * piece.e2
             e2 = -np.sin(phi) * piece.e1 + np.cos(phi) * piece.e2
-            rows.append((1, index, piece.center, e1, e2, step, piece.radius, False, False))
+            mid = piece.point(phi + step / 2)
+            half = float(np.linalg.norm(piece.point(phi) - mid))  # the chord to an end bounds the sub-arc
+            rows.append((1, index, piece.center, e1, e2, step, piece.radius, False, False, mid, half))
     return rows

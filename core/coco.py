@@ -1,0 +1,37 @@
+"""COCO instance annotations from 16-bit instance masks (bar id per pixel, 0 = not rebar)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .labels import ROLE_CLASS, SEMANTIC_CLASSES
+
+CATEGORIES = [{"id": c, "name": SEMANTIC_CLASSES[c], "supercategory": "rebar"} for c in sorted(set(ROLE_CLASS.values()))]
+
+
+def annotations(mask: np.ndarray, image_id: int, role_of: dict[int, str], first_id: int) -> list[dict]:
+    """One annotation per bar visible in the mask: polygons (outer contours), bbox, area."""
+    import cv2
+
+    out = []
+    for bar_id in np.unique(mask):
+        if bar_id == 0:
+            continue
+        binary = (mask == bar_id).astype(np.uint8)
+        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        polygons = [c.reshape(-1).astype(float).tolist() for c in contours if len(c) >= 3]
+        if not polygons:
+            continue
+        ys, xs = np.nonzero(binary)
+        out.append({
+            "id": first_id + len(out), "image_id": image_id, "category_id": ROLE_CLASS[role_of[int(bar_id)]],
+            "bar_id": int(bar_id), "segmentation": polygons, "area": int(binary.sum()),
+            "bbox": [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)],
+            "iscrowd": 0,
+        })
+    return out
+
+
+def document(images: list[dict], anns: list[dict]) -> dict:
+    return {"info": {"description": "Rebar Synth instance masks"}, "images": images, "annotations": anns,
+            "categories": CATEGORIES}

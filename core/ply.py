@@ -1,0 +1,59 @@
+"""Binary little-endian PLY point files with the label properties the datasets need.
+
+Written from a numpy structured array so the property types are exactly
+x y z float32, red green blue uchar, instance int32, semantic int32, distance float32.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+POINT_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1"),
+                        ("instance", "<i4"), ("semantic", "<i4"), ("distance", "<f4")])
+_PLY_TYPES = {"<f4": "float", "u1": "uchar", "<i4": "int", "<f8": "double", "<i8": "int64"}
+_NUMPY_TYPES = {"float": "<f4", "float32": "<f4", "uchar": "u1", "uint8": "u1", "int": "<i4", "int32": "<i4",
+                "double": "<f8", "float64": "<f8"}
+
+
+def write_points(path: Path, xyz, rgb, instance, semantic, distance) -> None:
+    data = np.empty(len(xyz), dtype=POINT_DTYPE)
+    data["x"], data["y"], data["z"] = np.asarray(xyz, dtype=np.float32).T
+    data["red"], data["green"], data["blue"] = np.asarray(rgb, dtype=np.uint8).T
+    data["instance"], data["semantic"], data["distance"] = instance, semantic, distance
+    write(path, data)
+
+
+def write(path: Path, data: np.ndarray) -> None:
+    header = ["ply", "format binary_little_endian 1.0", f"element vertex {len(data)}"]
+    for name in data.dtype.names:
+        header.append(f"property {_PLY_TYPES[data.dtype[name].str.replace('|', '')]} {name}")
+    header.append("end_header")
+    with open(path, "wb") as f:
+        f.write(("\n".join(header) + "\n").encode("ascii"))
+        f.write(data.tobytes())
+
+
+def read(path: Path) -> np.ndarray:
+    """The vertex element of a binary little-endian PLY as a structured array."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise UserError(f"cannot read '{path}' ({exc.strerror})", field="points") from None
+    end = raw.find(b"end_header\n")
+    if not raw.startswith(b"ply\n") or end < 0:
+        raise UserError(f"'{path}' is not a PLY file", field="points")
+    fields, count = [], None
+    for line in raw[:end].decode("ascii", "replace").splitlines():
+        parts = line.split()
+        if parts[:1] == ["format"] and parts[1] != "binary_little_endian":
+            raise UserError(f"'{path}' is {parts[1]} PLY; allowed: binary_little_endian", field="points")
+        if parts[:2] == ["element", "vertex"]:
+            count = int(parts[2])
+        elif parts[:1] == ["property"] and count is not None:
+            fields.append((parts[2], _NUMPY_TYPES[parts[1]]))
+    return np.frombuffer(raw, dtype=np.dtype(fields), count=count, offset=end + len(b"end_header\n"))

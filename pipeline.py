@@ -1,0 +1,283 @@
+"""One labelled sample: spec -> scene -> cameras -> renders -> reconstruction -> labels -> files.
+
+Reconstruction modes:
+- ``mesh``: uniform sampling of the true surfaces (bars and ground), the
+  simple baseline the synthetic-data paper argues against; needs no render.
+- ``depth``: only what the cameras see, from the renderer's exact depth,
+  degraded by the MVS-like error model of core/depth_model.py.
+The photogrammetric ``sfm-mvs`` mode plugs into ``RECONSTRUCTORS``.
+
+The sample is written into a staging folder and moved into place whole.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import resource
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .core import cameras as cam, camera_files, coco, labels as labels_mod, ply, render_presets
+from .core.depth_model import DepthErrorModel, merge, view_points
+from .core.errors import UserError
+from .core.ground_truth import BarDistance, sample_surface
+from .core.output import staged_folder
+from .core.rng import stream
+from .core.spec import bar_models, dumps
+
+EXTENSION_DIR = Path(__file__).resolve().parent
+MODES = ("mesh", "depth")
+DISTANCE_BY_LAYOUT = {"column": (0.3, 0.5)}  # the inspection paper; everything else: the synthetic-data paper's 0.7 m
+DEFAULT_DISTANCE = (0.6, 0.8)
+GT_SPACING_M = 1.5e-3  # true-surface samples for the paper's nearest-neighbour labels and gt_points.ply
+
+
+@dataclass(frozen=True)
+class SampleOptions:
+    mode: str = "depth"
+    views: int = 48
+    resolution: tuple = (640, 480)
+    preset: str = "draft"
+    sampler: str = "orbit"
+    distance_m: tuple | None = None
+    images: bool | None = None  # beauty renders; default: all modes but mesh
+    image_format: str = "png"
+    label_threshold_m: float = labels_mod.DEFAULT_THRESHOLD_M
+    depth_model: DepthErrorModel = field(default_factory=DepthErrorModel)
+
+    def check(self) -> "SampleOptions":
+        if self.mode not in MODES:
+            raise UserError(f"{self.mode!r} is not a mode; allowed: {', '.join(MODES)}", field="--mode")
+        w, h = self.resolution
+        if not (16 <= w <= 8192 and 16 <= h <= 8192):
+            raise UserError(f"{w}x{h} is not allowed; allowed: 16 to 8192 pixels a side", field="--resolution")
+        if not 1 <= self.views <= 2000:
+            raise UserError(f"{self.views} is not allowed; allowed: 1 to 2000 views", field="--views")
+        if self.image_format not in ("png", "jpeg"):
+            raise UserError(f"{self.image_format!r} is not allowed; allowed: png, jpeg", field="--image-format")
+        render_presets.preset(self.preset)
+        return self
+
+    @property
+    def renders_images(self) -> bool:
+        return self.mode != "mesh" if self.images is None else self.images
+
+
+class _Stages:
+    """Wall time and the process's peak memory at the end of each stage."""
+
+    def __init__(self, progress: Callable[[str], None] | None):
+        self.records: dict[str, dict] = {}
+        self.progress = progress
+        self._start = time.perf_counter()
+
+    def run(self, name: str, fn, *args, **kwargs):
+        if self.progress:
+            self.progress(name)
+        start = time.perf_counter()
+        result = fn(*args, **kwargs)
+        self.records[name] = {"seconds": round(time.perf_counter() - start, 4),
+                              "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
+        return result
+
+    @property
+    def total(self) -> float:
+        return time.perf_counter() - self._start
+
+
+def capture_settings(spec: dict, options: SampleOptions) -> cam.CaptureSettings:
+    distance = options.distance_m or DISTANCE_BY_LAYOUT.get(spec["layout"]["rule"], DEFAULT_DISTANCE)
+    return cam.CaptureSettings(sampler=options.sampler, views=options.views, distance_m=tuple(distance)).check()
+
+
+def prepare_spec(spec: dict, options: SampleOptions) -> dict:
+    """Record the capture in the spec, and let its GSD (nearest distance / focal) set the level of detail."""
+    settings = capture_settings(spec, options)
+    intrinsics = cam.phone_intrinsics(*options.resolution)
+    spec = json.loads(json.dumps(spec))
+    spec["capture"] = {"sampler": settings.sampler, "views": settings.views, "distance_m": list(settings.distance_m),
+                       "resolution": list(options.resolution), "preset": options.preset,
+                       "intrinsics": intrinsics.to_dict(), "mode": options.mode}
+    spec["geometry"]["target_gsd_mm"] = round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
+    return spec
+
+
+def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable[[str], None] | None = None) -> dict:
+    """Write one complete sample folder; returns its metrics."""
+    options = options.check()
+    spec = prepare_spec(spec, options)
+    stages = _Stages(progress)
+    with staged_folder(out) as stage_dir:
+        (stage_dir / "spec.json").write_text(dumps(spec), encoding="utf-8")
+        bars = bar_models(spec)
+        distance = stages.run("ground_truth", BarDistance, bars)
+        intrinsics = cam.phone_intrinsics(*options.resolution)
+        views = stages.run("cameras", _cameras, spec, bars, distance, intrinsics, capture_settings(spec, options))
+        poses = [v["camera_to_world_opencv"] for v in views]
+        names = [f"images/{k:04d}{'.jpg' if options.image_format == 'jpeg' else '.png'}" for k in range(len(poses))]
+        camera_files.write_cameras_json(stage_dir / "cameras.json", intrinsics, poses, names)
+        camera_files.write_colmap_text(stage_dir / "colmap", intrinsics, poses, names)
+        rendered = None
+        if options.renders_images or options.mode == "depth":
+            rendered = stages.run("render", _render, spec, options, intrinsics, poses, stage_dir, progress)
+            stages.run("masks", _write_masks, spec, rendered["data"], stage_dir, names, intrinsics)
+        truth = stages.run("gt_points", sample_surface, bars, density_per_m2=1 / GT_SPACING_M ** 2,
+                           rng=stream(spec["seed"], "reconstruction", 1))
+        points, colors = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options, bars, intrinsics,
+                                    poses, rendered, stage_dir)
+        baked = stages.run("labels", labels_mod.bake, points, distance, options.label_threshold_m,
+                           0.0 if spec["ground"]["type"] != "none" else None)
+        nn = stages.run("labels_nearest_neighbour", labels_mod.nearest_neighbour, points, truth,
+                        options.label_threshold_m)
+        stages.run("write_points", _write_point_files, stage_dir, truth, points, colors, baked)
+        metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
+        (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
+    return metrics
+
+
+# ---------------------------------------------------------------- stages
+
+def _structure(bars, rng) -> cam.Structure:
+    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
+    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
+    return cam.Structure(low, high, sample_surface(bars, 20_000, rng=rng).points)
+
+
+def _cameras(spec, bars, distance, intrinsics, settings):
+    structure = _structure(bars, stream(spec["seed"], "cameras", 1))
+    return cam.sample_cameras(structure, intrinsics, settings, stream(spec["seed"], "cameras"), distance)
+
+
+def _render(spec, options, intrinsics, poses, stage_dir, progress):
+    import bpy
+
+    from .scene import build, render
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    build.build(spec, assets_dir=EXTENSION_DIR / "assets")
+    scene = bpy.context.scene
+    device = render.configure(scene, intrinsics, render_presets.preset(options.preset), spec["seed"])
+    cameras = render.place_cameras(scene, intrinsics, poses)
+    tick = (lambda what: (lambda k: progress(f"{what} {k}/{len(poses)}"))) if progress else (lambda what: None)
+    images = []
+    if options.renders_images:
+        images = render.render_views(scene, cameras, stage_dir / "images", options.image_format, tick("render"))
+    with tempfile.TemporaryDirectory(dir=stage_dir, prefix=".data_pass-") as data_dir:
+        data = render.render_data_pass(scene, cameras, Path(data_dir), tick("data pass"))
+    return {"device": device, "images": images, "data": data}
+
+
+def _write_masks(spec, data, stage_dir, names, intrinsics):
+    import cv2
+
+    role_of = {bar["id"]: bar["role"] for bar in spec["bars"]}
+    (stage_dir / "masks").mkdir()
+    images, anns = [], []
+    for k, (view, name) in enumerate(zip(data, names)):
+        mask_name = f"masks/{Path(name).stem}.png"
+        cv2.imwrite(str(stage_dir / mask_name), view.instance.astype(np.uint16))
+        images.append({"id": k + 1, "file_name": name, "width": intrinsics.width, "height": intrinsics.height,
+                       "mask": mask_name})
+        anns.extend(coco.annotations(view.instance, k + 1, role_of, len(anns) + 1))
+    (stage_dir / "coco.json").write_text(json.dumps(coco.document(images, anns)) + "\n", encoding="utf-8")
+
+
+def _mesh_points(spec, options, bars, intrinsics, poses, rendered, stage_dir):
+    """Uniform samples of the true bar surfaces and of the ground under them, one every GT_SPACING_M."""
+    rng = stream(spec["seed"], "reconstruction")
+    density = 1 / GT_SPACING_M ** 2
+    samples = sample_surface(bars, density_per_m2=density, rng=rng)
+    look = {bar["id"]: np.array(bar["appearance"]["base_color"]) for bar in spec["bars"]}
+    colors = np.array([look[i] for i in samples.bar_id]) if len(samples.bar_id) else np.zeros((0, 3))
+    points, colors = samples.points, np.clip(colors ** (1 / 2.2) * 255, 0, 255)
+    if spec["ground"]["type"] != "none":
+        low = points[:, :2].min(0) - 0.1
+        high = points[:, :2].max(0) + 0.1
+        n = int(np.prod(high - low) * density)
+        ground = np.column_stack([rng.uniform(low, high, (n, 2)), np.zeros(n)])
+        points = np.vstack([points, ground])
+        colors = np.vstack([colors, np.full((n, 3), 128.0)])
+    return points, colors.astype(np.uint8)
+
+
+def _depth_points(spec, options, bars, intrinsics, poses, rendered, stage_dir):
+    """What the cameras see, degraded view by view, merged on a GSD-sized voxel grid."""
+    rng = stream(spec["seed"], "reconstruction")
+    all_points, all_colors = [], []
+    for k, (pose, view) in enumerate(zip(poses, rendered["data"])):
+        got = view_points(view.depth, view.cos_incidence, intrinsics, pose, options.depth_model, rng)
+        all_points.append(got.points)
+        all_colors.append(_colors_at(rendered["images"], k, got.pixels, spec))
+    points, colors = np.concatenate(all_points), np.concatenate(all_colors)
+    voxel = spec["geometry"]["target_gsd_mm"] / 1000
+    return merge(points, colors, voxel)
+
+
+def _colors_at(images, k, pixels, spec):
+    if not images:
+        return np.full((len(pixels), 3), 128, dtype=np.uint8)
+    import cv2
+
+    image = cv2.imread(str(images[k]), cv2.IMREAD_COLOR)[..., ::-1]
+    return image[pixels[:, 1], pixels[:, 0]]
+
+
+RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points}
+
+
+def _write_point_files(stage_dir, truth, points, colors, baked):
+    from .core.labels import role_index_to_class
+
+    gt_colors = np.full((len(truth.points), 3), 200, dtype=np.uint8)
+    ply.write_points(stage_dir / "gt_points.ply", truth.points, gt_colors, truth.bar_id,
+                     role_index_to_class(truth.role), np.zeros(len(truth.points), dtype=np.float32))
+    ply.write_points(stage_dir / "points.ply", points, colors, baked.instance, baked.semantic, baked.distance)
+
+
+def software_versions() -> dict:
+    import numpy
+    import scipy
+
+    versions = {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
+                "rebar_synth": tomllib.loads((EXTENSION_DIR / "blender_manifest.toml").read_text())["version"]}
+    try:
+        import bpy
+
+        versions["blender"] = bpy.app.version_string
+    except ImportError:
+        pass
+    return versions
+
+
+def _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance) -> dict:
+    from .core.ground_truth import rib_tolerance
+
+    rebar = (baked.instance > 0) | (nn > 0)
+    agreement = float((baked.instance == nn).mean()) if len(nn) else None
+    return {
+        "status": "ok",
+        "mode": options.mode,
+        "seed": spec["seed"],
+        "layout": spec["layout"]["rule"],
+        "capture": spec["capture"],
+        "device": rendered["device"] if rendered else None,
+        "stages": stages.records,
+        "total_seconds": round(stages.total, 3),
+        "points": int(len(points)),
+        "gt_points": int(len(truth.points)),
+        "labels": labels_mod.statistics(baked),
+        "label_threshold_m": options.label_threshold_m,
+        "label_agreement_nearest_neighbour": agreement,
+        "label_agreement_nearest_neighbour_rebar": float((baked.instance[rebar] == nn[rebar]).mean()) if rebar.any() else None,
+        "rib_tolerance_m": rib_tolerance(distance.bars, spec["geometry"]["level_of_detail"],
+                                         spec["geometry"]["target_gsd_mm"] / 1000),
+        "depth_model": options.depth_model.to_dict() if options.mode == "depth" else None,
+        "software": software_versions(),
+    }

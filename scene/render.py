@@ -1,0 +1,178 @@
+"""Cameras and Cycles renders: beauty images, and a data pass for masks and depth.
+
+All views of a pass render in one session with persistent data, so the
+scene is synchronised once and only the camera changes between frames.  The
+data pass replaces every material by an emission shader that writes
+(object index, z-depth, cos incidence) into a float EXR at the pixel centre
+(1 sample, a 0.01 px filter): exact ids for the masks and exact depth for
+the `depth` reconstruction mode, with no antialiasing blending ids.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import bpy
+import numpy as np
+
+from ..core.cameras import Intrinsics, intrinsics_for_blender, to_blender
+from ..core.render_presets import RenderPreset
+from ..nodes.builder import Tree
+
+CAMERAS_COLLECTION = "Rebar Synth Cameras"
+DATA_MATERIAL = "RebarSynth Data Pass v1"
+
+
+IMAGE_FORMATS = {"png": ("PNG", ".png"), "jpeg": ("JPEG", ".jpg")}
+
+
+def choose_device(scene: bpy.types.Scene) -> str:
+    """GPU when Cycles finds one (OptiX, CUDA, HIP, Metal, oneAPI), else the CPU."""
+    addon = bpy.context.preferences.addons.get("cycles")
+    if addon is not None:
+        prefs = addon.preferences
+        for kind in ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI"):
+            try:
+                prefs.compute_device_type = kind
+            except TypeError:
+                continue
+            prefs.get_devices()
+            gpus = [d for d in prefs.devices if d.type == kind]
+            if gpus:
+                for device in prefs.devices:
+                    device.use = device.type == kind
+                scene.cycles.device = "GPU"
+                return kind
+    scene.cycles.device = "CPU"
+    return "CPU"
+
+
+def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPreset, seed: int) -> str:
+    scene.render.engine = "CYCLES"
+    device = choose_device(scene)
+    scene.render.resolution_x, scene.render.resolution_y = intrinsics.width, intrinsics.height
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    scene.render.use_persistent_data = True
+    scene.cycles.samples = chosen.samples
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.use_denoising = chosen.denoise
+    scene.cycles.max_bounces = chosen.max_bounces
+    scene.cycles.seed = seed % 2**31
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    return device
+
+
+def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np.ndarray]) -> list[bpy.types.Object]:
+    """One camera object per view (replacing earlier ones), named View 0000, ..."""
+    old = bpy.data.collections.get(CAMERAS_COLLECTION)
+    if old is not None:
+        bpy.data.batch_remove([*old.objects, *[o.data for o in old.objects], old])
+    collection = bpy.data.collections.new(CAMERAS_COLLECTION)
+    scene.collection.children.link(collection)
+    lens = intrinsics_for_blender(intrinsics)
+    cameras = []
+    for k, pose in enumerate(poses):
+        data = bpy.data.cameras.new(f"View {k:04d}")
+        for key, value in lens.items():
+            setattr(data, key, value)
+        data.clip_start, data.clip_end = 0.01, 100.0
+        obj = bpy.data.objects.new(f"View {k:04d}", data)
+        obj.matrix_world = to_blender(pose).T.tolist()  # mathutils takes rows
+        collection.objects.link(obj)
+        cameras.append(obj)
+    scene.camera = cameras[0] if cameras else None
+    return cameras
+
+
+def render_views(scene, cameras, folder: Path, image_format: str = "png",
+                 progress: Callable[[int], None] | None = None) -> list[Path]:
+    """The beauty image of every view: images/0000.png, ..."""
+    file_format, suffix = IMAGE_FORMATS[image_format]
+    scene.render.image_settings.file_format = file_format
+    scene.render.image_settings.color_mode = "RGB"
+    if file_format == "JPEG":
+        scene.render.image_settings.quality = 95
+    else:
+        scene.render.image_settings.color_depth = "8"
+    scene.render.film_transparent = False
+    folder.mkdir(parents=True, exist_ok=True)
+    return _render_each(scene, cameras, folder, suffix, progress)
+
+
+def _render_each(scene, cameras, folder: Path, suffix: str, progress) -> list[Path]:
+    paths = []
+    for k, camera in enumerate(cameras):
+        scene.camera = camera
+        path = folder / f"{k:04d}{suffix}"
+        scene.render.filepath = str(path)
+        bpy.ops.render.render(write_still=True)
+        paths.append(path)
+        if progress:
+            progress(k + 1)
+    return paths
+
+
+@dataclass
+class DataPass:
+    instance: np.ndarray  # (H, W) int32, bar id or 0
+    depth: np.ndarray  # (H, W) float32, z along the optical axis, 0 where nothing was hit
+    cos_incidence: np.ndarray  # (H, W) float32, |normal . view ray|
+
+
+def render_data_pass(scene, cameras, folder: Path, progress: Callable[[int], None] | None = None) -> list[DataPass]:
+    """Per view: exact bar ids, z-depth and incidence at every pixel centre."""
+    saved = (scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces, scene.cycles.filter_width,
+             scene.render.film_transparent, scene.view_layers[0].material_override)
+    scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces = 1, False, 0
+    scene.cycles.filter_width = 0.01
+    scene.render.film_transparent = True
+    scene.view_layers[0].material_override = _data_material()
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_mode, settings.color_depth = "OPEN_EXR", "RGBA", "32"
+    settings.exr_codec = "ZIP"
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        paths = _render_each(scene, cameras, folder, ".exr", progress)
+    finally:
+        (scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces, scene.cycles.filter_width,
+         scene.render.film_transparent, scene.view_layers[0].material_override) = saved
+    return [_read_data_exr(path) for path in paths]
+
+
+def _data_material() -> bpy.types.Material:
+    material = bpy.data.materials.get(DATA_MATERIAL)
+    if material is not None:
+        return material
+    material = bpy.data.materials.new(DATA_MATERIAL)
+    if material.node_tree is None:
+        material.use_nodes = True
+    material.node_tree.nodes.clear()
+    t = Tree(material.node_tree)
+    index = t.node("ShaderNodeObjectInfo").outputs["Object Index"]
+    depth = t.node("ShaderNodeCameraData").outputs["View Z Depth"]
+    geometry = t.node("ShaderNodeNewGeometry")
+    facing = t.math("ABSOLUTE", t.vmath("DOT_PRODUCT", geometry.outputs["Normal"], geometry.outputs["Incoming"]))
+    color = t.node("ShaderNodeCombineXYZ", {"X": index, "Y": depth, "Z": facing})
+    emission = t.node("ShaderNodeEmission", {"Color": color, "Strength": 1.0})
+    t.connect(emission, t.node("ShaderNodeOutputMaterial").inputs["Surface"])
+    return material
+
+
+def _read_data_exr(path: Path) -> DataPass:
+    image = bpy.data.images.load(str(path))
+    try:
+        image.colorspace_settings.name = "Non-Color"
+        width, height = image.size
+        pixels = np.empty(width * height * 4, dtype=np.float32)
+        image.pixels.foreach_get(pixels)
+    finally:
+        bpy.data.images.remove(image)
+    rgba = pixels.reshape(height, width, 4)[::-1]  # Blender stores the bottom row first
+    hit = rgba[..., 3] > 0.5
+    return DataPass(instance=np.where(hit, np.rint(rgba[..., 0]), 0).astype(np.int32),
+                    depth=np.where(hit, rgba[..., 1], 0.0).astype(np.float32),
+                    cos_incidence=np.where(hit, rgba[..., 2], 0.0).astype(np.float32))
