@@ -53,6 +53,24 @@ def build_parser() -> argparse.ArgumentParser:
     _scene_arguments(sample)
     _capture_arguments(sample)
 
+    data = commands.add_parser("dataset", help="many samples from consecutive seeds, resumable",
+                               description="Samples seeded SEED, SEED+1, ... in DIR/samples/, then the "
+                                           "OneFormer3D/mmdet3d and COCO files.  Rerun to resume.",
+                               epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    data.add_argument("--layout", choices=layouts.LAYOUTS, default="slab", help="layout rule (default: slab)")
+    data.add_argument("--count", type=int, required=True, help="number of samples")
+    data.add_argument("--seed", type=int, default=0, help="seed of the first sample (default 0)")
+    data.add_argument("--out", type=Path, required=True, help="dataset folder")
+    data.add_argument("--workers", type=int, default=1, help="parallel sample processes, each its own Blender")
+    data.add_argument("--split", type=float, default=0.8, help="share of samples in the train split (default 0.8)")
+    data.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    data.add_argument("--level-of-detail", choices=LOD_LEVELS)
+    data.add_argument("--hdri-dir", type=Path)
+    data.add_argument("--ground", choices=GROUND_TYPES)
+    data.add_argument("--lighting", choices=LIGHTING_TYPES)
+    data.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+    _capture_arguments(data)
+
     val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
     val.add_argument("file", type=Path)
     val.add_argument("--all", action="store_true", help="list every problem, one per line")
@@ -199,6 +217,32 @@ def cmd_sample(args) -> int:
     return 0
 
 
+def cmd_dataset(args) -> int:
+    from .dataset import run_dataset
+
+    sample_options(args)  # fail on a bad option before any worker starts
+    _hdri_files(args.hdri_dir)
+    for name, value in _parse_params(args.param).items():
+        layouts.resolve_params(args.layout, args.seed, {name: value})
+    forwarded = ["--layout", args.layout, "--mode", args.mode, "--views", str(args.views), "--resolution",
+                 args.resolution, "--preset", args.preset, "--sampler", args.sampler, "--image-format",
+                 args.image_format]
+    forwarded += [arg for p in args.param for arg in ("--param", p)]
+    for flag, value in (("--distance", args.distance), ("--level-of-detail", args.level_of_detail),
+                        ("--ground", args.ground), ("--lighting", args.lighting),
+                        ("--hdri-dir", str(args.hdri_dir.resolve()) if args.hdri_dir else None)):
+        if value is not None:
+            forwarded += [flag, value]
+    if args.images is not None:
+        forwarded.append("--images" if args.images else "--no-images")
+    document = run_dataset(args.out, args.count, args.seed, forwarded, workers=args.workers, split=args.split,
+                           progress_file=args.progress_file)
+    ok = sum(s["status"] == "ok" for s in document["samples"])
+    print(f"wrote {args.out}: {ok} of {args.count} samples ({len(document['splits']['train'])} train, "
+          f"{len(document['splits']['val'])} val)" + (f", {args.count - ok} failed" if ok < args.count else ""))
+    return 0 if ok == args.count else 1
+
+
 def cmd_validate(args) -> int:
     from .core import spec as spec_mod
 
@@ -231,7 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         signal.signal(signal.SIGTERM, _interrupt)  # a terminated worker cleans up like Ctrl-C
-        commands = {"generate": cmd_generate, "sample": cmd_sample, "validate": cmd_validate, "bench": cmd_bench}
+        commands = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "validate": cmd_validate,
+                    "bench": cmd_bench}
         return commands[args.command](args)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -50,6 +50,7 @@ class SampleOptions:
     images: bool | None = None  # beauty renders; default: all modes but mesh
     image_format: str = "png"
     label_threshold_m: float = labels_mod.DEFAULT_THRESHOLD_M
+    crop_margin_m: float = 0.25  # keep the surroundings this far around the bars, as a user crops a scan
     depth_model: DepthErrorModel = field(default_factory=DepthErrorModel)
 
     def check(self) -> "SampleOptions":
@@ -132,6 +133,7 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
                            rng=stream(spec["seed"], "reconstruction", 1))
         points, colors = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options, bars, intrinsics,
                                     poses, rendered, stage_dir)
+        points, colors = _crop(points, colors, bars, options.crop_margin_m)
         baked = stages.run("labels", labels_mod.bake, points, distance, options.label_threshold_m,
                            0.0 if spec["ground"]["type"] != "none" else None)
         nn = stages.run("labels_nearest_neighbour", labels_mod.nearest_neighbour, points, truth,
@@ -148,6 +150,13 @@ def _structure(bars, rng) -> cam.Structure:
     low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
     high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
     return cam.Structure(low, high, sample_surface(bars, 20_000, rng=rng).points)
+
+
+def _crop(points, colors, bars, margin):
+    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0) - margin
+    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0) + margin
+    inside = np.all((points >= low) & (points <= high), axis=1)
+    return points[inside], colors[inside]
 
 
 def _cameras(spec, bars, distance, intrinsics, settings):
@@ -198,8 +207,8 @@ def _mesh_points(spec, options, bars, intrinsics, poses, rendered, stage_dir):
     colors = np.array([look[i] for i in samples.bar_id]) if len(samples.bar_id) else np.zeros((0, 3))
     points, colors = samples.points, np.clip(colors ** (1 / 2.2) * 255, 0, 255)
     if spec["ground"]["type"] != "none":
-        low = points[:, :2].min(0) - 0.1
-        high = points[:, :2].max(0) + 0.1
+        low = points[:, :2].min(0) - options.crop_margin_m
+        high = points[:, :2].max(0) + options.crop_margin_m
         n = int(np.prod(high - low) * density)
         ground = np.column_stack([rng.uniform(low, high, (n, 2)), np.zeros(n)])
         points = np.vstack([points, ground])

@@ -14,9 +14,12 @@ import bpy
 
 from .builder import Tree
 
-STEEL = "RebarSynth Steel v1"
-GROUNDS = {"concrete": "RebarSynth Ground Concrete v1", "plywood": "RebarSynth Ground Plywood v1",
-           "soil": "RebarSynth Ground Soil v1"}
+STEEL = "RebarSynth Steel v2"
+GROUNDS = {"concrete": "RebarSynth Ground Concrete v2", "plywood": "RebarSynth Ground Plywood v2",
+           "soil": "RebarSynth Ground Soil v2"}
+# Texture detail (octaves) and bump cost render time on the CPU: every octave is another noise
+# evaluation per shading point and Bump evaluates its height three times.  These levels keep
+# millimetre texture for matching at about half the cost of 8-10 octaves with bump everywhere.
 BAR_PROPERTIES = ("rebar_base_color", "rebar_metallic", "rebar_roughness", "rebar_rust", "rebar_stain",
                   "rebar_texture_offset", "rebar_rust_color", "rebar_texture_scale")
 GROUND_PROPERTIES = ("ground_texture_scale", "ground_color_jitter", "ground_texture_offset")
@@ -50,7 +53,7 @@ def steel_material() -> bpy.types.Material:
     coords = _texture_coordinates(t, _object_value(t, "rebar_texture_scale"), offset)
     rust_color = _object_value(t, "rebar_rust_color", "Color")
     dark_rust = t.mix(0.4, rust_color, (0.0, 0.0, 0.0, 1.0))
-    rust_noise = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 0.02, "Detail": 8.0, "Roughness": 0.65},
+    rust_noise = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 0.02, "Detail": 3.0, "Roughness": 0.65},
                         noise_type="FBM")
     rust_mask = t.node("ShaderNodeMapRange", {"Value": rust_noise.outputs["Fac"],
                                               "From Min": t.math("SUBTRACT", 1.0, _object_value(t, "rebar_rust")),
@@ -58,7 +61,7 @@ def steel_material() -> bpy.types.Material:
     speckle = t.node("ShaderNodeTexVoronoi", {"Vector": coords, "Scale": 1.0})
     rust_mask_speckled = t.math("MULTIPLY", rust_mask.outputs["Result"],
                                 t.math("ADD", 0.6, t.math("MULTIPLY", speckle.outputs["Distance"], 0.6)))
-    stain_noise = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 0.05, "Detail": 4.0})
+    stain_noise = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 0.05, "Detail": 1.0})
     stain_mask = t.math("MULTIPLY", t.math("GREATER_THAN", stain_noise.outputs["Fac"], 0.55),
                         _object_value(t, "rebar_stain"))
     base = _object_value(t, "rebar_base_color", "Color")
@@ -68,7 +71,7 @@ def steel_material() -> bpy.types.Material:
     metallic = t.mix(rust_mask_speckled, _object_value(t, "rebar_metallic"), 0.0, "FLOAT")
     roughness = t.mix(rust_mask_speckled, _object_value(t, "rebar_roughness"), 0.95, "FLOAT")
     # Mill scale: fine bumps give dense stereo something to match on smooth bars.
-    mill = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 6.0})
+    mill = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 2.0})
     bump = t.node("ShaderNodeBump", {"Height": mill.outputs["Fac"], "Strength": 0.25, "Distance": 0.0005})
     bsdf = t.node("ShaderNodeBsdfPrincipled", {"Base Color": color, "Metallic": metallic,
                                                "Roughness": roughness, "Normal": bump})
@@ -84,7 +87,7 @@ def ground_material(kind: str):
     offset = _object_value(t, "ground_texture_offset")
     coords = _texture_coordinates(t, _object_value(t, "ground_texture_scale"),
                                   t.node("ShaderNodeCombineXYZ", {"X": offset, "Y": t.math("MULTIPLY", offset, 0.5)}))
-    fine = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 10.0, "Roughness": 0.6},
+    fine = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 4.0, "Roughness": 0.6},
                   noise_type="FBM")
     cells = t.node("ShaderNodeTexVoronoi", {"Vector": coords, "Scale": 0.4})
     value = t.math("MULTIPLY", fine.outputs["Fac"], t.math("ADD", 0.55, t.math("MULTIPLY", cells.outputs["Distance"], 0.6)))
@@ -101,8 +104,6 @@ def ground_material(kind: str):
     shift = t.math("ADD", 0.85, t.math("MULTIPLY", _object_value(t, "ground_color_jitter"), 0.3))
     shifted = t.mix(1.0, ramp, t.node("ShaderNodeCombineXYZ", {"X": shift, "Y": shift, "Z": shift}).outputs[0],
                     blend_type="MULTIPLY")
-    bump = t.node("ShaderNodeBump", {"Height": value, "Strength": 0.4, "Distance": 0.001})
-    bsdf = t.node("ShaderNodeBsdfPrincipled", {"Base Color": shifted, "Roughness": 0.85,
-                                               "Normal": bump})
+    bsdf = t.node("ShaderNodeBsdfPrincipled", {"Base Color": shifted, "Roughness": 0.85})
     t.connect(bsdf, t.node("ShaderNodeOutputMaterial").inputs["Surface"])
     return material
