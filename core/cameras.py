@@ -120,7 +120,7 @@ class CaptureSettings:
     distance_m: tuple = (0.6, 0.8)  # camera to the structure's bounding box (walk: to its footprint)
     elevation_deg: tuple = (30.0, 60.0)
     step_m: float = 0.075  # walk: path length between frames
-    height_jitter_m: float = 0.02
+    height_jitter_m: float = 0.005  # walk: per-frame wobble of the phone's height
     rotation_jitter_deg: float = 2.0
     min_clearance_m: float = 0.08  # nearest bar surface
     min_coverage: float = 0.15  # share of image cells that see rebar
@@ -211,6 +211,8 @@ def _walk(structure: Structure, settings: CaptureSettings, rng, count: int):
     start = rng.uniform(0, 2 * math.pi)
     z_low = structure.low[2] + 0.15 if structure.is_tall else structure.high[2] + lift
     z_high = structure.high[2] - 0.1 if structure.is_tall else z_low
+    slope = (z_high - z_low) / perimeter
+    step = step / math.sqrt(1 + slope ** 2)  # the spiral's rise is part of the step
     height = 0.0
     poses = []
     for k in range(count):
