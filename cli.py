@@ -209,7 +209,7 @@ def cmd_sample(args) -> int:
 
     options = sample_options(args)
     document = make_spec_from_args(args)
-    with tqdm(desc="sample", bar_format="{desc}: {elapsed} {postfix}", leave=False) as bar:
+    with tqdm(desc="sample", bar_format="{desc}: {elapsed} {postfix}", leave=False, disable=None) as bar:
         metrics = run_sample(document, options, args.out, progress=lambda what: bar.set_postfix_str(what))
     labels = metrics["labels"]
     print(f"wrote {args.out}: {metrics['points']:,} points ({labels['rebar_points']:,} on {labels['instances']} bars), "

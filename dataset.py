@@ -93,7 +93,7 @@ def run_dataset(out: Path, count: int, seed: int, sample_args: list[str], worker
         return s, lines[-1] if lines else f"exit code {process.returncode}"
 
     _write_progress(progress_file, done, count, 0, "running")
-    bar = tqdm(total=count, initial=done, desc="dataset", unit="sample", disable=not show_progress)
+    bar = tqdm(total=count, initial=done, desc="dataset", unit="sample", disable=None if show_progress else True)
     pool = ThreadPoolExecutor(max_workers=workers)
     try:
         futures = [pool.submit(work, s) for s in todo]

@@ -57,7 +57,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     phone_gsd_mm = gsd_m(0.7, PHONE_FOCAL_PX_AT_1024) * 1000
     rows = []
     jobs = [(name, layout, params, level, gsd) for name, (layout, params) in SCENES.items() for level, gsd in LEVELS]
-    for name, layout, params, level, gsd in tqdm(jobs, desc="bench", unit="config"):
+    for name, layout, params, level, gsd in tqdm(jobs, desc="bench", unit="config", disable=None):
         gsd_mm = phone_gsd_mm if gsd == "phone" else gsd
         result = _measure({"layout": layout, "params": params, "level": level, "gsd_mm": gsd_mm, "repeats": repeats})
         rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)

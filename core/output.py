@@ -19,8 +19,11 @@ def staged_folder(out: Path, field: str = "--out"):
     left exactly as it was.
     """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"'{out}' exists and is not a folder", field=field)
+    for ancestor in (out, *out.parents):
+        if ancestor.exists():
+            if not ancestor.is_dir():
+                raise UserError(f"'{ancestor}' exists and is not a folder", field=field)
+            break
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))

@@ -14,7 +14,7 @@ def build_and_save(spec: dict, blend_path: Path, assets_dir: Path, show_progress
     from tqdm import tqdm
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    with tqdm(total=len(spec["bars"]), desc="building bars", unit="bar", disable=not show_progress,
+    with tqdm(total=len(spec["bars"]), desc="building bars", unit="bar", disable=None if show_progress else True,
               leave=False) as bar:
         def progress(fraction: float) -> None:
             bar.update(round(fraction * bar.total) - bar.n)

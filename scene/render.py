@@ -25,7 +25,7 @@ CAMERAS_COLLECTION = "Rebar Synth Cameras"
 DATA_MATERIAL = "RebarSynth Data Pass v1"
 
 
-IMAGE_FORMATS = {"png": ("PNG", ".png"), "jpeg": ("JPEG", ".jpg")}
+IMAGE_FORMATS = {"png": ("PNG", ".png"), "jpeg": ("JPEG", ".jpg")}  # Blender format, file suffix
 
 
 def choose_device(scene: bpy.types.Scene) -> str:
@@ -90,17 +90,30 @@ def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np
 
 def render_views(scene, cameras, folder: Path, image_format: str = "png",
                  progress: Callable[[int], None] | None = None) -> list[Path]:
-    """The beauty image of every view: images/0000.png, ..."""
-    file_format, suffix = IMAGE_FORMATS[image_format]
-    scene.render.image_settings.file_format = file_format
-    scene.render.image_settings.color_mode = "RGB"
-    if file_format == "JPEG":
-        scene.render.image_settings.quality = 95
-    else:
-        scene.render.image_settings.color_depth = "8"
+    """The beauty image of every view: images/0000.png, ...
+
+    Blender renders lossless PNGs; OpenCV then writes the final files, which
+    leaves out the render times Cycles stamps into them (same seed, same bytes)
+    and makes JPEG a single lossy step.
+    """
+    import tempfile
+
+    import cv2
+
+    _, suffix = IMAGE_FORMATS[image_format]
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_mode, settings.color_depth = "PNG", "RGB", "8"
     scene.render.film_transparent = False
     folder.mkdir(parents=True, exist_ok=True)
-    return _render_each(scene, cameras, folder, suffix, progress)
+    with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".beauty-") as raw:
+        rendered = _render_each(scene, cameras, Path(raw), ".png", progress)
+        paths = []
+        for path in rendered:
+            final = folder / (path.stem + suffix)
+            params = [cv2.IMWRITE_JPEG_QUALITY, 95] if suffix == ".jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 6]
+            cv2.imwrite(str(final), cv2.imread(str(path), cv2.IMREAD_UNCHANGED), params)
+            paths.append(final)
+    return paths
 
 
 def _render_each(scene, cameras, folder: Path, suffix: str, progress) -> list[Path]:
