@@ -194,7 +194,10 @@ def cmd_generate(args) -> int:
     with output.staged_folder(args.out) as staging:
         (staging / "spec.json").write_text(dumps(document), encoding="utf-8")
         if not args.no_blend:
-            from .scene import files
+            from .scene import interrupts
+
+            with interrupts.deferred():  # importing bpy registers add-ons, which swallow Ctrl-C
+                from .scene import files
 
             files.build_and_save(document, staging / "scene.blend", EXTENSION_DIR / "assets")
     print(f"wrote {args.out / 'spec.json'}" + ("" if args.no_blend else f" and {args.out / 'scene.blend'}")

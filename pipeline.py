@@ -165,11 +165,15 @@ def _cameras(spec, bars, distance, intrinsics, settings):
 
 
 def _render(spec, options, intrinsics, poses, stage_dir, progress):
-    import bpy
+    from .scene import interrupts
 
-    from .scene import build, render
+    with interrupts.deferred():  # importing bpy registers add-ons, which swallow Ctrl-C
+        import bpy
 
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+        from .scene import build, render
+
+    with interrupts.deferred():
+        bpy.ops.wm.read_factory_settings(use_empty=True)
     build.build(spec, assets_dir=EXTENSION_DIR / "assets")
     scene = bpy.context.scene
     device = render.configure(scene, intrinsics, render_presets.preset(options.preset), spec["seed"])

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import bpy
 
+from . import interrupts
 from .build import build
 
 
@@ -13,7 +14,8 @@ def build_and_save(spec: dict, blend_path: Path, assets_dir: Path, show_progress
     """Start from an empty file, build the spec, save ``blend_path``."""
     from tqdm import tqdm
 
-    bpy.ops.wm.read_factory_settings(use_empty=True)
+    with interrupts.deferred():
+        bpy.ops.wm.read_factory_settings(use_empty=True)
     with tqdm(total=len(spec["bars"]), desc="building bars", unit="bar", disable=None if show_progress else True,
               leave=False) as bar:
         def progress(fraction: float) -> None:
