@@ -37,12 +37,8 @@ SCHEMA = "rebar_synth/dataset"
 
 def worker_command() -> list[str]:
     """How to start a ``sample`` process: the bpy module's Python, or a background Blender."""
-    try:
-        import bpy
-
-        binary = bpy.app.binary_path
-    except ImportError:
-        binary = ""
+    bpy = sys.modules.get("bpy")  # only look when Blender is loaded already: importing bpy here costs
+    binary = bpy.app.binary_path if bpy is not None else ""  # a second and crashes at exit beside threads
     if binary:  # inside real Blender: sys.executable is its bundled Python, which has no bpy
         entry = Path(__file__).resolve().parent / "scripts" / "blender_entry.py"
         return [binary, "--background", "--factory-startup", "--python", str(entry), "--"]
@@ -165,12 +161,20 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
                                     "semantic_mask": "semantic_mask/<name>.bin",
                                     "infos": [f"rebar_infos_{k}.pkl" for k in splits]},
                     "coco": [f"coco_{k}.json" for k in splits]},
-        "software": software_versions(),
+        "software": _sample_software(out, ok) or software_versions(),
     }
     tmp = out / "dataset.json.tmp"
     tmp.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
     os.replace(tmp, out / "dataset.json")
     return document
+
+
+def _sample_software(out: Path, ok: list[int]) -> dict | None:
+    """The versions the samples were made with (the workers ran Blender; this process did not)."""
+    for s in ok:
+        metrics = json.loads((out / "samples" / sample_name(s) / "metrics.json").read_text(encoding="utf-8"))
+        return metrics["software"]
+    return None
 
 
 def _write_oneformer3d(out: Path, ok: list[int], splits: dict[str, list[str]]) -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import platform
 import resource
+import sys
 import tempfile
 import time
 import tomllib
@@ -260,12 +261,9 @@ def software_versions() -> dict:
 
     versions = {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
                 "rebar_synth": tomllib.loads((EXTENSION_DIR / "blender_manifest.toml").read_text())["version"]}
-    try:
-        import bpy
-
+    bpy = sys.modules.get("bpy")  # only if this process runs Blender: importing it costs a second
+    if bpy is not None:
         versions["blender"] = bpy.app.version_string
-    except ImportError:
-        pass
     return versions
 
 
