@@ -50,6 +50,32 @@ class RebarSynthSettings(bpy.types.PropertyGroup):
     hdri_dir: StringProperty(name="HDRI Folder", subtype="DIR_PATH")
     status: StringProperty(name="Status", default="")
 
+    # Capture
+    sampler: EnumProperty(name="Sampler", items=[
+        ("orbit", "Orbit", "Rings around the target at set elevations"),
+        ("hemisphere", "Hemisphere", "A shell between two distances, evenly spread, with jitter"),
+        ("walk", "Walk", "A person with a phone walking around the structure, frames 5-10 cm apart")])
+    views: IntProperty(name="Views", min=1, max=2000, default=48)
+    distance_near_m: FloatProperty(name="Nearest", min=0.05, max=50.0, default=0.6, unit="LENGTH")
+    distance_far_m: FloatProperty(name="Farthest", min=0.05, max=50.0, default=0.8, unit="LENGTH")
+    resolution_x: IntProperty(name="Width", min=16, max=8192, default=640, subtype="PIXEL")
+    resolution_y: IntProperty(name="Height", min=16, max=8192, default=480, subtype="PIXEL")
+    preset: EnumProperty(name="Render Preset", items=[
+        ("draft", "Draft", "8 samples, no denoiser"), ("standard", "Standard", "16 samples, denoised"),
+        ("final", "Final", "64 samples, denoised, 8 bounces")])
+    render_dir: StringProperty(name="Render Folder", subtype="DIR_PATH", default="//renders/")
+    capture_status: StringProperty(name="Capture Status", default="")
+
+    # Dataset
+    mode: EnumProperty(name="Mode", items=[
+        ("depth", "Depth", "What the cameras see, with an MVS-like error model"),
+        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)")])
+    count: IntProperty(name="Samples", min=1, max=100000, default=10)
+    workers: IntProperty(name="Workers", min=1, max=64, default=1, description="Parallel Blender processes")
+    dataset_dir: StringProperty(name="Output Folder", subtype="DIR_PATH", default="//dataset/")
+    dataset_status: StringProperty(name="Dataset Status", default="")
+    dataset_running: BoolProperty(name="Dataset Running", default=False)
+
 
 def register():
     bpy.utils.register_class(RebarSynthSettings)

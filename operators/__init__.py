@@ -2,9 +2,12 @@
 
 import bpy
 
+from .capture import REBAR_OT_render_views, REBAR_OT_sample_cameras
+from .dataset import REBAR_OT_cancel_dataset, REBAR_OT_generate_dataset, cancel_dataset
 from .generate import REBAR_OT_generate_scene
 
-CLASSES = (REBAR_OT_generate_scene,)
+CLASSES = (REBAR_OT_generate_scene, REBAR_OT_sample_cameras, REBAR_OT_render_views, REBAR_OT_generate_dataset,
+           REBAR_OT_cancel_dataset)
 
 
 def register():
@@ -13,5 +16,6 @@ def register():
 
 
 def unregister():
+    cancel_dataset()  # no orphan background run after the add-on is gone
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

@@ -2,9 +2,10 @@
 
 import bpy
 
+from .capture import VIEW3D_PT_rebar_synth_capture, VIEW3D_PT_rebar_synth_dataset
 from .generate import VIEW3D_PT_rebar_synth_generate
 
-CLASSES = (VIEW3D_PT_rebar_synth_generate,)
+CLASSES = (VIEW3D_PT_rebar_synth_generate, VIEW3D_PT_rebar_synth_capture, VIEW3D_PT_rebar_synth_dataset)
 
 
 def register():

@@ -89,8 +89,8 @@ def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np
 
 
 def render_views(scene, cameras, folder: Path, image_format: str = "png",
-                 progress: Callable[[int], None] | None = None) -> list[Path]:
-    """The beauty image of every view: images/0000.png, ...
+                 progress: Callable[[int], None] | None = None, start: int = 0) -> list[Path]:
+    """The beauty image of every view: images/0000.png, ... (numbered from ``start``)
 
     Blender renders lossless PNGs; OpenCV then writes the final files, which
     leaves out the render times Cycles stamps into them (same seed, same bytes)
@@ -106,7 +106,7 @@ def render_views(scene, cameras, folder: Path, image_format: str = "png",
     scene.render.film_transparent = False
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".beauty-") as raw:
-        rendered = _render_each(scene, cameras, Path(raw), ".png", progress)
+        rendered = _render_each(scene, cameras, Path(raw), ".png", progress, start)
         paths = []
         for path in rendered:
             final = folder / (path.stem + suffix)
@@ -116,11 +116,11 @@ def render_views(scene, cameras, folder: Path, image_format: str = "png",
     return paths
 
 
-def _render_each(scene, cameras, folder: Path, suffix: str, progress) -> list[Path]:
+def _render_each(scene, cameras, folder: Path, suffix: str, progress, start: int = 0) -> list[Path]:
     paths = []
     for k, camera in enumerate(cameras):
         scene.camera = camera
-        path = folder / f"{k:04d}{suffix}"
+        path = folder / f"{start + k:04d}{suffix}"
         scene.render.filepath = str(path)
         bpy.ops.render.render(write_still=True)
         paths.append(path)

@@ -108,3 +108,53 @@ def test_the_built_zip_installs_as_an_extension_and_its_operator_runs(tmp_path):
     assert "INSTALLED-OK" in run.stdout
     site = user_dir / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
     assert (site / "scipy").is_dir() and (site / "tqdm").is_dir()  # the wheels came with the zip
+
+
+def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):
+    bpy = empty_blend
+    import json
+
+    import numpy as np
+    import rebar_synth
+
+    rebar_synth.register()
+    try:
+        settings = bpy.context.scene.rebar_synth
+        settings.params_from_seed, settings.bars_x, settings.bars_y = False, 3, 3
+        assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+        settings.views, settings.resolution_x, settings.resolution_y = 3, 160, 120
+        settings.distance_near_m, settings.distance_far_m = 0.5, 0.6
+        assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+        cameras = sorted(bpy.data.collections["Rebar Synth Cameras"].objects, key=lambda o: o.name)
+        assert len(cameras) == 3 and settings.capture_status == "3 cameras placed (orbit)"
+        settings.render_dir = str(tmp_path / "renders")
+        assert bpy.ops.rebar_synth.render_views() == {"FINISHED"}
+        assert sorted(p.name for p in (tmp_path / "renders" / "images").iterdir()) == ["0000.png", "0001.png", "0002.png"]
+        frames = json.loads((tmp_path / "renders" / "cameras.json").read_text())["frames"]
+        assert all(np.allclose(f["camera_to_world_blender"], np.array(c.matrix_world), atol=1e-6)
+                   for f, c in zip(frames, cameras))
+    finally:
+        rebar_synth.unregister()
+
+
+def test_the_dataset_panel_runs_the_dataset_command_with_its_settings(empty_blend, tmp_path):
+    bpy = empty_blend
+    import json
+
+    import rebar_synth
+    from rebar_synth.operators.dataset import dataset_command
+
+    rebar_synth.register()
+    try:
+        settings = bpy.context.scene.rebar_synth
+        settings.mode, settings.count, settings.views = "mesh", 2, 4
+        settings.resolution_x, settings.resolution_y = 160, 120
+        settings.dataset_dir = str(tmp_path / "dataset")
+        progress = tmp_path / "progress.json"
+        command = dataset_command(settings, progress)
+    finally:
+        rebar_synth.unregister()
+    run = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(progress.read_text()) == {"done": 2, "total": 2, "failed": 0, "state": "finished"}
+    assert (tmp_path / "dataset" / "dataset.json").is_file()
