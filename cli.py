@@ -78,6 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
     bench.add_argument("--out", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md")
     bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--suite", choices=("all", "build", "sample"), default="all",
+                       help="build: scene build per level of detail; sample: sample stages per mode and preset")
     return parser
 
 
@@ -265,7 +267,9 @@ def cmd_validate(args) -> int:
 def cmd_bench(args) -> int:
     from .core import bench
 
-    bench.run(args.out, repeats=args.repeats, command=" ".join(["python -m rebar_synth"] + sys.argv[1:]))
+    suites = ("build", "sample") if args.suite == "all" else (args.suite,)
+    bench.run(args.out, repeats=args.repeats, command=" ".join(["python -m rebar_synth"] + sys.argv[1:]),
+              suites=suites)
     print(f"wrote {args.out}")
     return 0
 

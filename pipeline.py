@@ -166,6 +166,13 @@ def _cameras(spec, bars, distance, intrinsics, settings):
 
 
 def _render(spec, options, intrinsics, poses, stage_dir, progress):
+    from .scene.quiet import blender_log_hidden
+
+    with blender_log_hidden():
+        return _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress)
+
+
+def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress):
     from .scene import interrupts
 
     with interrupts.deferred():  # importing bpy registers add-ons, which swallow Ctrl-C
@@ -181,11 +188,14 @@ def _render(spec, options, intrinsics, poses, stage_dir, progress):
     cameras = render.place_cameras(scene, intrinsics, poses)
     tick = (lambda what: (lambda k: progress(f"{what} {k}/{len(poses)}"))) if progress else (lambda what: None)
     images = []
+    start = time.perf_counter()
     if options.renders_images:
         images = render.render_views(scene, cameras, stage_dir / "images", options.image_format, tick("render"))
+    beauty = time.perf_counter() - start
     with tempfile.TemporaryDirectory(dir=stage_dir, prefix=".data_pass-") as data_dir:
         data = render.render_data_pass(scene, cameras, Path(data_dir), tick("data pass"))
-    return {"device": device, "images": images, "data": data}
+    return {"device": device, "images": images, "data": data,
+            "seconds": {"beauty": round(beauty, 3), "data_pass": round(time.perf_counter() - start - beauty, 3)}}
 
 
 def _write_masks(spec, data, stage_dir, names, intrinsics):
@@ -279,6 +289,7 @@ def _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance
         "layout": spec["layout"]["rule"],
         "capture": spec["capture"],
         "device": rendered["device"] if rendered else None,
+        "render_seconds": rendered["seconds"] if rendered else None,
         "stages": stages.records,
         "total_seconds": round(stages.total, 3),
         "points": int(len(points)),

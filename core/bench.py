@@ -18,9 +18,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from .cameras import phone_intrinsics
 from .lod import gsd_m
 
-PHONE_FOCAL_PX_AT_1024 = 1024 * 26.0 / 36.0  # 26 mm-equivalent lens: f = width * 26 / 36
+PHONE_FOCAL_PX_AT_1024 = phone_intrinsics(1024, 768).fx  # 26 mm-equivalent lens, 1024 x 768
 SCENES = {
     "slab 14x14": ("slab", {"bars_x": 14, "bars_y": 14, "spacing_x_m": 0.15, "spacing_y_m": 0.15, "chairs": False}),
     "column, 12 bars": ("column", {"bars_per_side": 4, "lap_splices": False}),
@@ -53,33 +54,66 @@ def _measure(config: dict) -> dict:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench") -> list[dict]:
-    phone_gsd_mm = gsd_m(0.7, PHONE_FOCAL_PX_AT_1024) * 1000
+SAMPLE_BASE = ["--layout", "slab", "--param", "bars_x=10", "--param", "bars_y=10", "--seed", "0",
+               "--resolution", "640x480"]
+SAMPLE_VIEWS = 48
+BEAUTY_VIEWS = 6  # Cycles per view is measured on this many views and scaled to 48
+
+
+def _sample(args: list[str]) -> dict:
+    import tempfile
+
+    package = __package__.rsplit(".", 1)[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        done = subprocess.run([sys.executable, "-m", package, "sample", *args, "--out", f"{tmp}/s"],
+                              capture_output=True, text=True)
+        if done.returncode:
+            raise RuntimeError(f"bench sample failed: {done.stderr.strip().splitlines()[-1:]}")
+        return json.loads(Path(f"{tmp}/s/metrics.json").read_text())
+
+
+def run_sample_suite() -> list[dict]:
+    """Per stage and per sample: mesh, depth (data pass only) at 48 views; Cycles beauty per preset."""
     rows = []
-    jobs = [(name, layout, params, level, gsd) for name, (layout, params) in SCENES.items() for level, gsd in LEVELS]
-    for name, layout, params, level, gsd in tqdm(jobs, desc="bench", unit="config", disable=None):
-        gsd_mm = phone_gsd_mm if gsd == "phone" else gsd
-        result = _measure({"layout": layout, "params": params, "level": level, "gsd_mm": gsd_mm, "repeats": repeats})
-        rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)
-    out.write_text(report(rows, command, phone_gsd_mm), encoding="utf-8")
+    configs = [("mesh", "-", ["--mode", "mesh", "--views", str(SAMPLE_VIEWS)]),
+               ("depth", "- (no beauty images)", ["--mode", "depth", "--no-images", "--views", str(SAMPLE_VIEWS)])]
+    configs += [("depth", preset, ["--mode", "depth", "--images", "--preset", preset, "--views", str(BEAUTY_VIEWS)])
+                for preset in ("draft", "standard", "final")]
+    for mode, preset, args in tqdm(configs, desc="bench samples", unit="config", disable=None):
+        metrics = _sample(SAMPLE_BASE + args)
+        rows.append({"mode": mode, "preset": preset, "metrics": metrics})
     return rows
 
 
-def report(rows: list[dict], command: str, phone_gsd_mm: float) -> str:
-    date = datetime.date.today().isoformat()
+def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=("build", "sample")) -> None:
+    phone_gsd_mm = gsd_m(0.7, PHONE_FOCAL_PX_AT_1024) * 1000
+    rows = []
+    if "build" in suites:
+        jobs = [(name, layout, params, level, gsd) for name, (layout, params) in SCENES.items() for level, gsd in LEVELS]
+        for name, layout, params, level, gsd in tqdm(jobs, desc="bench", unit="config", disable=None):
+            gsd_mm = phone_gsd_mm if gsd == "phone" else gsd
+            result = _measure({"layout": layout, "params": params, "level": level, "gsd_mm": gsd_mm,
+                               "repeats": repeats})
+            rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)
+    samples = run_sample_suite() if "sample" in suites else []
+    blender = rows[0]["blender"] if rows else samples[0]["metrics"]["software"].get("blender", "?")
+    text = header(command, blender) + (build_report(rows, phone_gsd_mm) if rows else "") + sample_report(samples)
+    out.write_text(text, encoding="utf-8")
+
+
+def header(command: str, blender: str) -> str:
+    return "\n".join(["# Benchmarks", "", f"- Date: {datetime.date.today().isoformat()}", f"- Machine: {machine()}",
+                      f"- Blender: bpy {blender}", f"- Command: `{command}`", ""])
+
+
+def build_report(rows: list[dict], phone_gsd_mm: float) -> str:
     lines = [
-        "# Benchmarks",
-        "",
-        f"- Date: {date}",
-        f"- Machine: {machine()}",
-        f"- Blender: bpy {rows[0]['blender']} (Cycles not involved: geometry only)",
-        f"- Command: `{command}`",
         "",
         "## Scene build: time, memory and vertices per level of detail",
         "",
         "Build = spec to evaluated geometry-node meshes (objects, materials, world, depsgraph update).",
         "Cold is the first build in a fresh process (node groups created); warm is the median of the rebuilds.",
-        f"`auto` at {phone_gsd_mm:.2f} mm/px is a 26 mm-equivalent phone camera 0.7 m away at 1024 px;",
+        f"`auto` at {phone_gsd_mm:.2f} mm/px is a 26 mm-equivalent phone camera 0.7 m away at 1024 x 768;",
         "`auto` at 0.20 mm/px is a close-up that resolves the ribs.",
         "",
         "| scene | level | GSD mm/px | detail chosen | bars | vertices | vertices/bar | cold s | warm s | peak MB |",
@@ -114,3 +148,41 @@ def report(rows: list[dict], command: str, phone_gsd_mm: float) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+
+def sample_report(rows: list[dict]) -> str:
+    if not rows:
+        return ""
+    lines = ["", "## Samples: seconds and peak memory per stage (slab 10x10 bars, 640x480, seed 0)", "",
+             f"Mesh and depth run all {SAMPLE_VIEWS} views; the beauty rows render {BEAUTY_VIEWS} views with Cycles "
+             f"and scale the render time to {SAMPLE_VIEWS} (the other stages do not depend on the view count much).",
+             "Peak memory is the process's peak RSS at the end of the stage (Blender's own baseline included).", "",
+             "| mode | render preset | views run | cameras s | render s (beauty / data pass) | reconstruction s | "
+             "labels s | label rate M pts/s | points | total s | s per sample at 48 views | peak RSS MB |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        m = r["metrics"]
+        st = m["stages"]
+        views = m["capture"]["views"]
+        render = m.get("render_seconds") or {"beauty": 0.0, "data_pass": 0.0}
+        per_48 = m["total_seconds"] + render["beauty"] * (SAMPLE_VIEWS / views - 1)
+        rate = m["points"] / st["labels"]["seconds"] / 1e6 if st["labels"]["seconds"] else float("inf")
+        peak = max(v["peak_rss_mb"] for v in st.values())
+        lines.append(f"| {r['mode']} | {r['preset']} | {views} | {st['cameras']['seconds']:.2f} | "
+                     f"{render['beauty']:.1f} / {render['data_pass']:.1f} | {st['reconstruction']['seconds']:.2f} | "
+                     f"{st['labels']['seconds']:.2f} | {rate:.2f} | {m['points']:,} | {m['total_seconds']:.1f} | "
+                     f"{per_48:.1f} | {peak:.0f} |")
+    mesh = next(r["metrics"] for r in rows if r["mode"] == "mesh")
+    depth = next(r["metrics"] for r in rows if r["preset"].startswith("- (no"))
+    draft = next(r["metrics"] for r in rows if r["preset"] == "draft")
+    rate = depth["points"] / depth["stages"]["labels"]["seconds"] / 1e6
+    cycles_48 = draft["render_seconds"]["beauty"] * SAMPLE_VIEWS / draft["capture"]["views"]
+    lines += ["", "| target (2 cores) | measured | met |", "|---|---|---|",
+              f"| mesh under 2 s per sample | {mesh['total_seconds']:.1f} s | {'yes' if mesh['total_seconds'] < 2 else 'no'} |",
+              f"| depth under 15 s per sample | {depth['total_seconds']:.1f} s (Cycles draft beauty alone on the same "
+              f"48 views: {cycles_48:.0f} s) | {'yes' if depth['total_seconds'] < 15 else 'no'} |",
+              f"| label baking over 1 M points per second | {rate:.2f} M/s ({depth['points']:,} points) | "
+              f"{'yes' if rate > 1 else 'no'} |", ""]
+    return "\n".join(lines)
+

@@ -30,7 +30,7 @@ MAX_BARS = 10_000
 MAX_EXTENT_M = 100.0
 MAX_DIAMETER_MM = 100.0
 MAX_BEND_RADIUS_M = 10_000.0  # a gentle bow of a long bar is a bend of kilometre radius
-DEFAULT_GSD_MM = 0.95  # a 26 mm-equivalent phone camera, 1024 px wide, 0.7 m away
+DEFAULT_GSD_MM = 0.91  # a 26 mm-equivalent phone camera at 1024 x 768 (f = 769 px), 0.7 m away
 TOP_LEVEL_FIELDS = ("schema", "version", "seed", "units", "layout", "bars", "geometry",
                     "appearance", "lighting", "ground", "capture", "defects")
 BAR_FIELDS = ("id", "role", "designation", "diameter_mm", "centerline_m", "bend_radius_m",

@@ -8,6 +8,7 @@ import bpy
 
 from . import interrupts
 from .build import build
+from .quiet import blender_log_hidden
 
 
 def build_and_save(spec: dict, blend_path: Path, assets_dir: Path, show_progress: bool = True) -> None:
@@ -23,4 +24,5 @@ def build_and_save(spec: dict, blend_path: Path, assets_dir: Path, show_progress
 
         build(spec, assets_dir=assets_dir, progress=progress)
         bpy.context.evaluated_depsgraph_get().update()
-    bpy.ops.wm.save_as_mainfile(filepath=str(blend_path), check_existing=False)
+    with blender_log_hidden():
+        bpy.ops.wm.save_as_mainfile(filepath=str(blend_path), check_existing=False)
