@@ -140,7 +140,8 @@ def sample_options(args):
 
     return SampleOptions(mode=args.mode, views=args.views, resolution=_resolution(args.resolution),
                          preset=args.preset, sampler=args.sampler, distance_m=_distance(args.distance),
-                         images=args.images, image_format=args.image_format).check()
+                         images=args.images, image_format=args.image_format,
+                         gsd_mm=getattr(args, "gsd_mm", None)).check()
 
 
 def _parse_params(items: list[str]) -> dict:

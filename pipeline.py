@@ -52,6 +52,7 @@ class SampleOptions:
     image_format: str = "png"
     label_threshold_m: float = labels_mod.DEFAULT_THRESHOLD_M
     crop_margin_m: float = 0.25  # keep the surroundings this far around the bars, as a user crops a scan
+    gsd_mm: float | None = None  # level-of-detail target; default: the capture's nearest distance / focal
     depth_model: DepthErrorModel = field(default_factory=DepthErrorModel)
 
     def check(self) -> "SampleOptions":
@@ -107,7 +108,7 @@ def prepare_spec(spec: dict, options: SampleOptions) -> dict:
     spec["capture"] = {"sampler": settings.sampler, "views": settings.views, "distance_m": list(settings.distance_m),
                        "resolution": list(options.resolution), "preset": options.preset,
                        "intrinsics": intrinsics.to_dict(), "mode": options.mode}
-    spec["geometry"]["target_gsd_mm"] = round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
+    spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
     return spec
 
 
@@ -132,13 +133,13 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             stages.run("masks", _write_masks, spec, rendered["data"], stage_dir, names, intrinsics)
         truth = stages.run("gt_points", sample_surface, bars, density_per_m2=1 / GT_SPACING_M ** 2,
                            rng=stream(spec["seed"], "reconstruction", 1))
-        points, colors = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options, bars, intrinsics,
-                                    poses, rendered, stage_dir)
-        points, colors = _crop(points, colors, bars, options.crop_margin_m)
-        baked = stages.run("labels", labels_mod.bake, points, distance, options.label_threshold_m,
+        points, colors, n_true = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options, bars,
+                                            intrinsics, poses, rendered, truth)
+        points, colors, n_true = _crop(points, colors, n_true, bars, options.crop_margin_m)
+        baked = stages.run("labels", _labels, points, n_true, truth, distance, options.label_threshold_m,
                            0.0 if spec["ground"]["type"] != "none" else None)
-        nn = stages.run("labels_nearest_neighbour", labels_mod.nearest_neighbour, points, truth,
-                        options.label_threshold_m)
+        nn = stages.run("labels_nearest_neighbour", _nearest_neighbour_labels, points, n_true, truth,
+                        options.label_threshold_m, baked)
         stages.run("write_points", _write_point_files, stage_dir, truth, points, colors, baked)
         metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
         (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
@@ -147,21 +148,38 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
 
 # ---------------------------------------------------------------- stages
 
-def _structure(bars, rng) -> cam.Structure:
-    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
-    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
-    return cam.Structure(low, high, sample_surface(bars, 20_000, rng=rng).points)
-
-
-def _crop(points, colors, bars, margin):
+def _crop(points, colors, n_true, bars, margin):
+    """Keep the surroundings within ``margin`` of the bars; the first ``n_true`` (true samples) stay."""
     low = np.min([b.points.min(0) - b.radius for b in bars], axis=0) - margin
     high = np.max([b.points.max(0) + b.radius for b in bars], axis=0) + margin
     inside = np.all((points >= low) & (points <= high), axis=1)
-    return points[inside], colors[inside]
+    inside[:n_true] = True
+    return points[inside], colors[inside], n_true
+
+
+def _labels(points, n_true, truth, distance, threshold, ground_z):
+    """Analytic labels; the first ``n_true`` points are samples of the true surfaces, labelled as drawn."""
+    from .core.labels import Labels, role_index_to_class
+
+    rest = labels_mod.bake(points[n_true:], distance, threshold, ground_z)
+    return Labels(np.concatenate([truth.bar_id[:n_true], rest.instance]),
+                  np.concatenate([role_index_to_class(truth.role[:n_true]), rest.semantic]),
+                  np.concatenate([np.zeros(n_true, dtype=np.float32), rest.distance]))
+
+
+def _nearest_neighbour_labels(points, n_true, truth, threshold, baked):
+    """The paper's labels.  A true sample's nearest neighbour in the sampling is itself, and a point
+    farther than the threshold from every true surface has no true sample that near: only the rest
+    are looked up."""
+    out = np.zeros(len(points), dtype=np.int32)
+    out[:n_true] = truth.bar_id[:n_true]
+    near = np.nonzero(baked.distance[n_true:] <= threshold)[0] + n_true
+    out[near] = labels_mod.nearest_neighbour(points[near], truth, threshold)
+    return out
 
 
 def _cameras(spec, bars, distance, intrinsics, settings):
-    structure = _structure(bars, stream(spec["seed"], "cameras", 1))
+    structure = cam.structure_of(bars, stream(spec["seed"], "cameras", 1))
     return cam.sample_cameras(structure, intrinsics, settings, stream(spec["seed"], "cameras"), distance)
 
 
@@ -213,40 +231,45 @@ def _write_masks(spec, data, stage_dir, names, intrinsics):
     (stage_dir / "coco.json").write_text(json.dumps(coco.document(images, anns)) + "\n", encoding="utf-8")
 
 
-def _mesh_points(spec, options, bars, intrinsics, poses, rendered, stage_dir):
-    """Uniform samples of the true bar surfaces and of the ground under them, one every GT_SPACING_M."""
+def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth):
+    """The uniform true-surface samples themselves (one every GT_SPACING_M), and the ground under the bars."""
     rng = stream(spec["seed"], "reconstruction")
-    density = 1 / GT_SPACING_M ** 2
-    samples = sample_surface(bars, density_per_m2=density, rng=rng)
-    look = {bar["id"]: np.array(bar["appearance"]["base_color"]) for bar in spec["bars"]}
-    colors = np.array([look[i] for i in samples.bar_id]) if len(samples.bar_id) else np.zeros((0, 3))
-    points, colors = samples.points, np.clip(colors ** (1 / 2.2) * 255, 0, 255)
+    points, colors = truth.points, _bar_palette(spec)[truth.bar_id]
     if spec["ground"]["type"] != "none":
         low = points[:, :2].min(0) - options.crop_margin_m
         high = points[:, :2].max(0) + options.crop_margin_m
-        n = int(np.prod(high - low) * density)
+        n = int(np.prod(high - low) / GT_SPACING_M ** 2)
         ground = np.column_stack([rng.uniform(low, high, (n, 2)), np.zeros(n)])
         points = np.vstack([points, ground])
-        colors = np.vstack([colors, np.full((n, 3), 128.0)])
-    return points, colors.astype(np.uint8)
+        colors = np.vstack([colors, np.full((n, 3), 128, dtype=np.uint8)])
+    return points, colors, len(truth.points)
 
 
-def _depth_points(spec, options, bars, intrinsics, poses, rendered, stage_dir):
+def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth):
     """What the cameras see, degraded view by view, merged on a GSD-sized voxel grid."""
     rng = stream(spec["seed"], "reconstruction")
     all_points, all_colors = [], []
     for k, (pose, view) in enumerate(zip(poses, rendered["data"])):
         got = view_points(view.depth, view.cos_incidence, intrinsics, pose, options.depth_model, rng)
         all_points.append(got.points)
-        all_colors.append(_colors_at(rendered["images"], k, got.pixels, spec))
+        all_colors.append(_colors_at(rendered["images"], k, got.pixels, spec, view.instance))
     points, colors = np.concatenate(all_points), np.concatenate(all_colors)
     voxel = spec["geometry"]["target_gsd_mm"] / 1000
-    return merge(points, colors, voxel)
+    return (*merge(points, colors, voxel), 0)
 
 
-def _colors_at(images, k, pixels, spec):
+def _bar_palette(spec) -> np.ndarray:
+    """sRGB colour per bar id (index 0, not rebar: grey) from the spec's base colours."""
+    palette = np.full((max(bar["id"] for bar in spec["bars"]) + 1, 3), 128.0)
+    for bar in spec["bars"]:
+        palette[bar["id"]] = np.clip(np.array(bar["appearance"]["base_color"]) ** (1 / 2.2) * 255, 0, 255)
+    return palette.astype(np.uint8)
+
+
+def _colors_at(images, k, pixels, spec, instance):
+    """The rendered colour of each pixel; without renders, the bar's base colour (ground grey)."""
     if not images:
-        return np.full((len(pixels), 3), 128, dtype=np.uint8)
+        return _bar_palette(spec)[instance[pixels[:, 1], pixels[:, 0]]]
     import cv2
 
     image = cv2.imread(str(images[k]), cv2.IMREAD_COLOR)[..., ::-1]

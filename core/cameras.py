@@ -113,6 +113,15 @@ class Structure:
         return self.size[2] > max(self.size[0], self.size[1])
 
 
+def structure_of(bars, rng: np.random.Generator, samples: int = 20_000) -> Structure:
+    """The bounds of analytic bars and points on their surfaces."""
+    from .ground_truth import sample_surface
+
+    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
+    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
+    return Structure(low, high, sample_surface(bars, samples, rng=rng).points)
+
+
 @dataclass(frozen=True)
 class CaptureSettings:
     sampler: str = "orbit"

@@ -160,6 +160,8 @@ class BarDistance:
         self.radius = np.array([b.radius for b in bars])
         self.ids = np.array([b.id for b in bars], dtype=np.int32)
         self.spacing = min(0.002, float(self.radius.min()))
+        arcs = self.kind == 1
+        self._sagitta = float(self.spacing ** 2 / (8 * self.arc_radius[arcs].min())) if arcs.any() else 0.0
         self._largest_radius = float(self.radius.max())
         samples, owner = self._centreline_samples()
         self.tree = cKDTree(samples)
@@ -184,21 +186,30 @@ class BarDistance:
         """(bar id per point, distance to the nearest bar surface in meters; negative inside if ``signed``).
 
         Exact everywhere by default.  With ``exact_within``, points farther than that from every
-        bar get the distance to the chunk of their nearest centreline sample instead: off by at
-        most ``spacing / 2`` (1 mm) plus the difference of the bars' radii, possibly naming a
-        neighbouring bar, and much faster (labels need exactness only near their threshold).
+        bar get the distance to the chunk a coarse grid finds nearest (beyond the grid: the nearer
+        of the chunks with the two nearest centres) instead: a little too far at worst, possibly
+        naming a neighbouring bar, and much faster (labels need exactness only near their threshold).
         """
         points = np.asarray(points, dtype=float)
         key, rho, chunk = np.full(len(points), np.inf), np.empty(len(points)), np.zeros(len(points), dtype=np.int64)
         todo = np.arange(len(points))
         if exact_within is not None:
-            near, nearest = self.tree.query(points, k=1, workers=workers)
-            far = np.nonzero(near - self._largest_radius > exact_within + self.spacing)[0]
+            near, guess = self._near_and_far_guess(points, self._largest_radius + exact_within + self.spacing)
+            far = np.nonzero(~near & (guess >= 0))[0]
             if len(far):
-                key[far], rho[far] = self._keys(points[far], self.sample_chunk[nearest[far]])
-                chunk[far] = self.sample_chunk[nearest[far]]
-                todo = np.nonzero(near - self._largest_radius <= exact_within + self.spacing)[0]
+                chunk[far] = guess[far]
+                key[far], rho[far] = self._keys(points[far], guess[far])
+            beyond = np.nonzero(guess < 0)[0]
+            if len(beyond):  # outside the grid: the nearer of the chunks with the two nearest centres
+                k = min(2, len(self.kind))
+                _, idx = self.centre_tree.query(points[beyond], k=k, workers=workers)
+                key[beyond], rho[beyond], chunk[beyond] = self._best_of_pairs(
+                    points[beyond], np.repeat(np.arange(len(beyond)), k), idx.reshape(len(beyond), k).ravel(),
+                    len(beyond))
+            todo = np.nonzero(near)[0]
         for k in self.STAGES:
+            if not len(todo):
+                break
             k = min(k, len(self.sample_chunk))
             key[todo], rho[todo], chunk[todo], certain = self._nearest_candidates(points[todo], k, workers)
             todo = todo[~certain]
@@ -211,6 +222,36 @@ class BarDistance:
             key[todo], rho[todo], chunk[todo] = self._against_every_chunk(points[todo])
         return self._finish(points, key, rho, chunk, signed)
 
+    def _near_and_far_guess(self, points, radius: float):
+        """Which points are within ``radius`` of a centreline sample (a few beyond too), and for
+        the others the chunk of the nearest sample-holding cell of a coarse grid.
+
+        One array lookup per point, where a KD-tree query would chase the many points far from
+        steel across the tree; the guessed chunk is off by at most a cell diagonal.
+        """
+        from scipy import ndimage
+
+        cell = max(radius / 4, 0.004)
+        grow = int(np.ceil(radius / cell)) + 1  # a gap of (grow - 1) cells is at least radius
+        samples = self.tree.data
+        low = samples.min(0) - (grow + 1) * cell
+        shape = np.floor((samples.max(0) + (grow + 1) * cell - low) / cell).astype(int) + 1
+        occupied = np.zeros(shape, dtype=bool)
+        owner = np.zeros(shape, dtype=np.int32)
+        sample_cells = tuple(np.floor((samples - low) / cell).astype(int).T)
+        occupied[sample_cells] = True
+        owner[sample_cells] = self.sample_chunk
+        near_grid = ndimage.binary_dilation(occupied, structure=np.ones((3, 3, 3), dtype=bool), iterations=grow)
+        nearest_cell = ndimage.distance_transform_edt(~occupied, return_distances=False, return_indices=True)
+        cells = np.floor((points - low) / cell).astype(np.int64)
+        inside = np.all((cells >= 0) & (cells < shape), axis=1)
+        index = tuple(np.clip(cells, 0, shape - 1).T)
+        near = np.zeros(len(points), dtype=bool)
+        near[inside] = near_grid[index][inside]
+        guess = owner[tuple(nearest_cell[(k,) + index] for k in range(3))]
+        guess[~inside] = -1  # beyond the grid: no guess
+        return near, guess
+
     def _nearest_chunks(self, points, workers, k: int = 16):
         n, k = len(points), min(k, len(self.kind))
         dist_k, idx = self.centre_tree.query(points, k=k, workers=workers)
@@ -222,8 +263,8 @@ class BarDistance:
     def _nearest_candidates(self, points, k, workers):
         """Best of the chunks owning the k nearest samples, and whether no other chunk can beat it.
 
-        A chunk without one of those samples has its centreline at least d_k - spacing/2 away,
-        so its signed key is at least that minus the largest bar radius.
+        A chunk without one of those samples keeps its centreline beyond the bound below, so
+        its signed key is at least that minus the largest bar radius.
         """
         n = len(points)
         dist_k, idx = self.tree.query(points, k=k, workers=workers)
@@ -232,7 +273,10 @@ class BarDistance:
         keep = np.ones_like(cand, dtype=bool)
         keep[:, 1:] = cand[:, 1:] != cand[:, :-1]
         key, rho, chunk = self._best_of_pairs(points, np.nonzero(keep)[0], cand[keep], n)
-        certain = key <= dist_k[:, -1] - self.spacing / 2 - self._largest_radius
+        # Every sample of an unnamed chunk is at least d_k away, so each piece between two of its
+        # samples (s apart) is at least sqrt(d_k^2 - s^2/4) away, less the sagitta of an arc.
+        bound = np.sqrt(np.maximum(dist_k[:, -1] ** 2 - self.spacing ** 2 / 4, 0.0)) - self._sagitta
+        certain = key <= bound - self._largest_radius
         return key, rho, chunk, certain
 
     def query_exhaustive(self, points: np.ndarray, signed: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -263,6 +307,8 @@ class BarDistance:
 
     def _best_of_pairs(self, points, rows, chunks, n):
         """Per point, the candidate chunk with the smallest signed key (``rows`` ascending, every row present)."""
+        if n == 0:
+            return np.empty(0), np.empty(0), np.empty(0, dtype=np.int64)
         key, rho = self._keys(points[rows], chunks)
         starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
         row_min = np.minimum.reduceat(key, starts)

@@ -17,7 +17,7 @@ from .spec import ROLES
 SEMANTIC_CLASSES = {0: "unlabelled", 1: "ground", 2: "main", 3: "distribution", 4: "tie", 5: "splice", 6: "chair"}
 ROLE_CLASS = {"main": 2, "distribution": 3, "tie": 4, "stirrup": 4, "splice": 5, "chair": 6}
 DEFAULT_THRESHOLD_M = 0.005  # farther than this from every bar: not rebar
-EXACT_MARGIN_M = 0.02
+EXACT_MARGIN_M = 0.01
 
 
 @dataclass
@@ -31,8 +31,9 @@ def bake(points: np.ndarray, bar_distance: BarDistance, threshold_m: float = DEF
          ground_z: float | None = 0.0) -> Labels:
     """Analytic labels: the nearest bar within the threshold, else ground (near z = ground_z) or unlabelled.
 
-    Distances are exact up to EXACT_MARGIN_M past the threshold, and within a few mm beyond
-    (``BarDistance.query(exact_within=...)``): no label depends on them.
+    Distances are exact up to EXACT_MARGIN_M past the threshold; beyond, they may be up to about
+    1.5 cm too long (measured: median 0, 99th percentile 7 mm), and no label depends on them
+    (``BarDistance.query(exact_within=...)``).
     """
     ids, distance = bar_distance.query(points, exact_within=threshold_m + EXACT_MARGIN_M)
     rebar = distance <= threshold_m

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..core import cameras as cam, camera_files, render_presets
 from ..core.errors import UserError
-from ..core.ground_truth import BarDistance, sample_surface
+from ..core.ground_truth import BarDistance
 from ..core.rng import stream
 from ..core.spec import bar_models, check
 
@@ -25,9 +25,7 @@ def scene_spec(scene) -> dict:
 def sample_views(scene, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
     spec = scene_spec(scene)
     bars = bar_models(spec)
-    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
-    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
-    structure = cam.Structure(low, high, sample_surface(bars, 20_000, rng=stream(spec["seed"], "cameras", 1)).points)
+    structure = cam.structure_of(bars, stream(spec["seed"], "cameras", 1))  # the streams `sample` uses
     capture = cam.CaptureSettings(sampler=settings.sampler, views=settings.views,
                                   distance_m=(settings.distance_near_m, settings.distance_far_m)).check()
     intrinsics = cam.phone_intrinsics(settings.resolution_x, settings.resolution_y)

@@ -9,15 +9,12 @@ import pytest
 
 from rebar_synth.core import camera_files, cameras as cam, layouts, spec as spec_mod
 from rebar_synth.core.errors import UserError
-from rebar_synth.core.ground_truth import BarDistance, sample_surface
+from rebar_synth.core.ground_truth import BarDistance
 
 
 def _scene(layout, params=None):
     bars = spec_mod.bar_models(layouts.make_spec(layout, 0, params))
-    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
-    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
-    surface = sample_surface(bars, 20_000, rng=np.random.default_rng(0)).points
-    return cam.Structure(low, high, surface), BarDistance(bars)
+    return cam.structure_of(bars, np.random.default_rng(0)), BarDistance(bars)
 
 
 @pytest.mark.parametrize("layout, distance", [("slab", (0.6, 0.8)), ("column", (0.3, 0.5))])

@@ -180,3 +180,17 @@ def _surface_grid(bars, step):
         count = sum(p.size // 3 for p in pts) - sum(i.size for i in ids)
         ids.append(np.full(count, bar.id))
     return np.concatenate([p.reshape(-1, 3) for p in pts]), np.concatenate(ids)
+
+
+def test_the_fast_query_is_exact_near_the_steel_and_close_beyond(column_bars):
+    rng = np.random.default_rng(6)
+    surface = sample_surface(column_bars, 3000, rng=rng)
+    queries = np.vstack([surface.points + surface.normals * rng.uniform(0, 0.012, (3000, 1)),
+                         rng.uniform([-0.6, -0.6, -0.1], [0.6, 0.6, 1.7], (3000, 3))])
+    distance = BarDistance(column_bars)
+    ids_fast, fast = distance.query(queries, exact_within=0.012)
+    ids_exact, exact = distance.query_exhaustive(queries)
+    near = exact <= 0.012
+    assert near.sum() > 3000
+    assert np.allclose(fast[near], exact[near], atol=1e-12) and np.array_equal(ids_fast[near], ids_exact[near])
+    assert (fast[~near] >= exact[~near] - 1e-12).all() and (fast[~near] - exact[~near]).max() < 0.02

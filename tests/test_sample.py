@@ -99,7 +99,7 @@ def test_labels_are_analytic_and_agree_with_the_papers_nearest_neighbour_labels(
     points = ply.read(depth_sample / "points.ply")
     xyz = np.stack([points["x"], points["y"], points["z"]], axis=1).astype(float)
     distance = BarDistance(spec_mod.bar_models(spec))
-    near = np.nonzero(points["distance"] < 0.025)[0][:5000]
+    near = np.nonzero(points["distance"] < metrics["label_threshold_m"] + 0.01)[0][:5000]  # the exact zone
     ids, exact = distance.query_exhaustive(xyz[near])
     assert np.allclose(points["distance"][near], exact, atol=1e-6)  # float32 storage
     rebar = points["instance"][near] > 0
@@ -171,3 +171,23 @@ def test_a_corrupt_spec_and_an_unwritable_folder_are_one_line_errors(tmp_path):
     blocker.write_text("x")
     result = run_cli("sample", *TINY, "--mode", "mesh", "--out", str(blocker / "s"))
     assert result.returncode == 2 and "is not a folder" in result.stderr and len(result.stderr.splitlines()) == 1
+
+
+def test_cycles_renders_on_a_gpu_when_one_is_there(empty_blend):
+    bpy = empty_blend
+    from rebar_synth.scene.render import choose_device
+
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    gpus = []
+    for kind in ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI"):
+        try:
+            prefs.compute_device_type = kind
+        except TypeError:
+            continue
+        prefs.get_devices()
+        gpus += [d for d in prefs.devices if d.type == kind]
+    device = choose_device(bpy.context.scene)
+    if not gpus:
+        assert device == "CPU" and bpy.context.scene.cycles.device == "CPU"
+        pytest.skip("no GPU device for Cycles on this machine: the CPU path was checked, the GPU path cannot run")
+    assert device != "CPU" and bpy.context.scene.cycles.device == "GPU"
