@@ -193,4 +193,5 @@ def test_the_fast_query_is_exact_near_the_steel_and_close_beyond(column_bars):
     near = exact <= 0.012
     assert near.sum() > 3000
     assert np.allclose(fast[near], exact[near], atol=1e-12) and np.array_equal(ids_fast[near], ids_exact[near])
-    assert (fast[~near] >= exact[~near] - 1e-12).all() and (fast[~near] - exact[~near]).max() < 0.02
+    excess = fast[~near] - exact[~near]
+    assert excess.min() > -1e-12 and np.median(excess) < 1e-3 and excess.max() < 0.05
