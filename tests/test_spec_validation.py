@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from conftest import VALID_SPEC, run_cli
+from conftest import run_cli
 from rebar_synth.core import spec as spec_mod
 from rebar_synth.core.errors import UserError
 
