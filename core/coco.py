@@ -12,21 +12,24 @@ CATEGORIES = [{"id": c, "name": SEMANTIC_CLASSES[c], "supercategory": "rebar"} f
 def annotations(mask: np.ndarray, image_id: int, role_of: dict[int, str], first_id: int) -> list[dict]:
     """One annotation per bar visible in the mask: polygons (outer contours), bbox, area."""
     import cv2
+    from scipy import ndimage
 
     out = []
-    for bar_id in np.unique(mask):
-        if bar_id == 0:
+    for index, window in enumerate(ndimage.find_objects(mask)):  # one pass: each bar's bounding box
+        bar_id = index + 1
+        if window is None:
             continue
-        binary = (mask == bar_id).astype(np.uint8)
-        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        binary = np.ascontiguousarray(mask[window] == bar_id, dtype=np.uint8)
+        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE,
+                                       offset=(window[1].start, window[0].start))
         polygons = [c.reshape(-1).astype(float).tolist() for c in contours if len(c) >= 3]
         if not polygons:
             continue
-        ys, xs = np.nonzero(binary)
         out.append({
-            "id": first_id + len(out), "image_id": image_id, "category_id": ROLE_CLASS[role_of[int(bar_id)]],
-            "bar_id": int(bar_id), "segmentation": polygons, "area": int(binary.sum()),
-            "bbox": [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)],
+            "id": first_id + len(out), "image_id": image_id, "category_id": ROLE_CLASS[role_of[bar_id]],
+            "bar_id": bar_id, "segmentation": polygons, "area": int(binary.sum()),
+            "bbox": [window[1].start, window[0].start, window[1].stop - window[1].start,
+                     window[0].stop - window[0].start],
             "iscrowd": 0,
         })
     return out

@@ -107,7 +107,10 @@ def merge(points: np.ndarray, colors: np.ndarray, voxel_m: float) -> tuple[np.nd
         return points, colors
     keys = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)
     packed = (keys[:, 0] << 42) | (keys[:, 1] << 21) | keys[:, 2]
-    _, inverse, counts = np.unique(packed, return_inverse=True, return_counts=True)
-    merged = np.stack([np.bincount(inverse, points[:, k]) for k in range(3)], axis=1) / counts[:, None]
-    rgb = np.stack([np.bincount(inverse, colors[:, k].astype(float)) for k in range(3)], axis=1) / counts[:, None]
+    order = np.argsort(packed)
+    packed = packed[order]
+    starts = np.flatnonzero(np.r_[True, packed[1:] != packed[:-1]])
+    counts = np.diff(np.r_[starts, len(packed)])[:, None]
+    merged = np.add.reduceat(points[order], starts, axis=0) / counts
+    rgb = np.add.reduceat(colors[order].astype(np.float32), starts, axis=0) / counts
     return merged, np.rint(rgb).astype(np.uint8)

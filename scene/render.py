@@ -146,7 +146,7 @@ def render_data_pass(scene, cameras, folder: Path, progress: Callable[[int], Non
     scene.view_layers[0].material_override = _data_material()
     settings = scene.render.image_settings
     settings.file_format, settings.color_mode, settings.color_depth = "OPEN_EXR", "RGBA", "32"
-    settings.exr_codec = "ZIP"
+    settings.exr_codec = "NONE"  # read back at once and deleted: compressing it only costs time
     folder.mkdir(parents=True, exist_ok=True)
     try:
         paths = _render_each(scene, cameras, folder, ".exr", progress)
