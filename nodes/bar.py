@@ -46,9 +46,10 @@ def _build(group) -> None:
     curve = t.node("GeometryNodeMeshToCurve", {"Mesh": gi.outputs["Geometry"]})
     fillet_radius = t.node("GeometryNodeInputNamedAttribute", {"Name": "fillet_radius"}, data_type="FLOAT")
     fillet_count = t.node("GeometryNodeInputNamedAttribute", {"Name": "fillet_count"}, data_type="INT")
-    fillet = t.node("GeometryNodeFilletCurve", {"Curve": curve, "Radius": fillet_radius.outputs["Attribute"],
-                                                "Count": fillet_count.outputs["Attribute"]})
-    set_menu(fillet, "Mode", "Poly", "mode", "POLY")
+    fillet = t.node("GeometryNodeFilletCurve", {"Curve": curve})
+    set_menu(fillet, "Mode", "Poly", "mode", "POLY")  # before linking: 4.2 hides Count in Bezier mode
+    t.connect(fillet_radius.outputs["Attribute"], fillet.inputs["Radius"])
+    t.connect(fillet_count.outputs["Attribute"], fillet.inputs["Count"])
     if "Limit Radius" in fillet.inputs:
         fillet.inputs["Limit Radius"].default_value = False
 
@@ -73,7 +74,7 @@ def _build(group) -> None:
     t.connect(body, joined.inputs[0])
     t.connect(use_ribs, joined.inputs[0])
     material = t.node("GeometryNodeSetMaterial", {"Geometry": joined, "Material": gi.outputs["Material"]})
-    smooth = t.node("GeometryNodeSetShadeSmooth", {"Mesh": material})
+    smooth = t.node("GeometryNodeSetShadeSmooth", {0: material})  # "Geometry" before 4.3, "Mesh" since
     t.connect(smooth, go.inputs["Geometry"])
 
 
@@ -134,8 +135,9 @@ def _transverse_ribs(t, gi, curve, radius, tube):
 def _helical_rib(t, gi, curve, radius, tube):
     """A thread: the centreline offset by the radius, turning once per rib spacing (the pitch)."""
     step = t.math("DIVIDE", gi.outputs["Rib Spacing"], gi.outputs["Rib Ring Resolution"])
-    dense = t.node("GeometryNodeResampleCurve", {"Curve": curve, "Length": step})
+    dense = t.node("GeometryNodeResampleCurve", {"Curve": curve})
     set_menu(dense, "Mode", "Length", "mode", "LENGTH")
+    t.connect(step, dense.inputs["Length"])
     along = t.node("GeometryNodeSplineParameter").outputs["Length"]
     phase = t.math("MULTIPLY", t.math("DIVIDE", along, gi.outputs["Rib Spacing"]), 2 * math.pi)
     normal = t.node("GeometryNodeInputNormal").outputs["Normal"]

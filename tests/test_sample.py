@@ -45,7 +45,9 @@ def test_a_sample_has_every_file(depth_sample):
     assert metrics["status"] == "ok" and metrics["seed"] == 1 and metrics["points"] == len(points)
     assert {"cameras", "render", "reconstruction", "labels"} <= set(metrics["stages"])
     assert all(s["seconds"] >= 0 and s["peak_rss_mb"] > 0 for s in metrics["stages"].values())
-    assert metrics["software"]["blender"].startswith("5.0")
+    import bpy
+
+    assert metrics["software"]["blender"] == bpy.app.version_string
     coco = json.loads((depth_sample / "coco.json").read_text())
     assert len(coco["images"]) == 8 and coco["annotations"]
     assert {a["bar_id"] for a in coco["annotations"]} <= {b["id"] for b in json.loads(
