@@ -97,8 +97,20 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
             rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)
     samples = run_sample_suite() if "sample" in suites else []
     blender = rows[0]["blender"] if rows else samples[0]["metrics"]["software"].get("blender", "?")
-    text = header(command, blender) + (build_report(rows, phone_gsd_mm) if rows else "") + sample_report(samples)
-    out.write_text(text, encoding="utf-8")
+    build = build_report(rows, phone_gsd_mm) if rows else _kept_section(out, "## Scene build", "## Samples")
+    out.write_text(header(command, blender) + build + sample_report(samples), encoding="utf-8")
+
+
+def _kept_section(out: Path, start: str, end: str) -> str:
+    """The build section of an earlier report, kept when only the sample suite reruns."""
+    if not out.is_file():
+        return ""
+    text = out.read_text(encoding="utf-8")
+    if start not in text:
+        return ""
+    section = text[text.index(start):]
+    section = section[:section.index(end)] if end in section else section
+    return "\n" + section.rstrip("\n") + "\n"
 
 
 def header(command: str, blender: str) -> str:
