@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from .core import layouts
+from .core.appearance import hdri_files
 from .core.errors import UserError
 from .core.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
 
@@ -157,17 +158,6 @@ def _parse_params(items: list[str]) -> dict:
     return params
 
 
-def _hdri_files(folder: Path | None) -> list[str] | None:
-    if folder is None:
-        return None
-    if not folder.is_dir():
-        raise UserError(f"'{folder}' is not a folder", field="--hdri-dir")
-    files = sorted(str(p.resolve()) for p in folder.iterdir() if p.suffix.lower() in (".hdr", ".exr"))
-    if not files:
-        raise UserError(f"'{folder}' holds no .hdr or .exr file", field="--hdri-dir")
-    return files
-
-
 def make_spec_from_args(args) -> dict:
     from .core import spec as spec_mod
 
@@ -183,7 +173,7 @@ def make_spec_from_args(args) -> dict:
         return spec_mod.check(document)
     return layouts.make_spec(args.layout or "slab", args.seed, _parse_params(args.param),
                              level_of_detail=args.level_of_detail or "auto", target_gsd_mm=args.gsd_mm,
-                             hdri_files=_hdri_files(args.hdri_dir), ground_type=args.ground,
+                             hdri_files=hdri_files(args.hdri_dir), ground_type=args.ground,
                              lighting_type=args.lighting)
 
 
@@ -227,7 +217,7 @@ def cmd_dataset(args) -> int:
     from .dataset import run_dataset
 
     sample_options(args)  # fail on a bad option before any worker starts
-    _hdri_files(args.hdri_dir)
+    hdri_files(args.hdri_dir)
     for name, value in _parse_params(args.param).items():
         layouts.resolve_params(args.layout, args.seed, {name: value})
     forwarded = ["--layout", args.layout, "--mode", args.mode, "--views", str(args.views), "--resolution",

@@ -6,9 +6,25 @@ the spec alone reproduces the scene.
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from .errors import UserError
 from .rng import stream
 
 BUILTIN_HDRIS = ("overcast_sky.hdr", "low_sun.hdr")
+
+
+def hdri_files(folder: Path | None, field: str = "--hdri-dir") -> list[str] | None:
+    """The .hdr and .exr files of a user's HDRI folder, sorted, as absolute paths."""
+    if folder is None:
+        return None
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise UserError(f"'{folder}' is not a folder", field=field)
+    files = sorted(str(p.resolve()) for p in folder.iterdir() if p.suffix.lower() in (".hdr", ".exr"))
+    if not files:
+        raise UserError(f"'{folder}' holds no .hdr or .exr file", field=field)
+    return files
 
 
 def random_steel_defaults(seed: int) -> dict:

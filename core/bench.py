@@ -96,8 +96,11 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
                                "repeats": repeats})
             rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)
     samples = run_sample_suite() if "sample" in suites else []
-    blender = rows[0]["blender"] if rows else samples[0]["metrics"]["software"].get("blender", "?")
+    versions = [rows[0]["blender"]] if rows else [r["metrics"]["software"].get("blender") for r in samples]
+    blender = next((v for v in versions if v), "?")  # mesh samples run no Blender
     build = build_report(rows, phone_gsd_mm) if rows else _kept_section(out, "## Scene build", "## Samples")
+    if not rows and build:
+        build = "\n(The scene-build section is kept from the last full `bench` run.)\n" + build
     out.write_text(header(command, blender) + build + sample_report(samples), encoding="utf-8")
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import bpy
 
-from ..core import layouts, spec as spec_mod
+from ..core import appearance, layouts, spec as spec_mod
 from ..core.errors import UserError
 
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
@@ -33,17 +33,12 @@ def settings_to_spec(settings) -> dict:
     overrides = {}
     if not settings.params_from_seed:
         overrides = {name: getattr(settings, name) for name in LAYOUT_SETTINGS[settings.layout]}
-    hdri_files = None
+    hdris = None
     if settings.lighting == "HDRI":
-        folder = Path(bpy.path.abspath(settings.hdri_dir)) if settings.hdri_dir else None
-        if folder is None or not folder.is_dir():
-            raise UserError(f"'{settings.hdri_dir}' is not a folder", field="HDRI Folder")
-        hdri_files = sorted(str(p) for p in folder.iterdir() if p.suffix.lower() in (".hdr", ".exr"))
-        if not hdri_files:
-            raise UserError(f"'{folder}' holds no .hdr or .exr file", field="HDRI Folder")
+        hdris = appearance.hdri_files(Path(bpy.path.abspath(settings.hdri_dir)), field="HDRI Folder")
     return layouts.make_spec(
         settings.layout, settings.seed, overrides, level_of_detail=settings.level_of_detail,
-        target_gsd_mm=settings.target_gsd_mm, hdri_files=hdri_files,
+        target_gsd_mm=settings.target_gsd_mm, hdri_files=hdris,
         ground_type=None if settings.ground == "SEED" else settings.ground,
         lighting_type={"SEED": None, "HDRI": "hdri", "SKY": "sky"}[settings.lighting])
 
