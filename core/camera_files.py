@@ -6,7 +6,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .cameras import Intrinsics, to_blender
 
@@ -38,6 +37,7 @@ def read_cameras_json(path: Path) -> tuple[Intrinsics, list[np.ndarray], list[st
 
 def write_colmap_text(folder: Path, intrinsics: Intrinsics, poses: list[np.ndarray], images: list[str]) -> None:
     """cameras.txt (one PINHOLE camera), images.txt (world-to-camera poses), an empty points3D.txt."""
+    from scipy.spatial.transform import Rotation  # half a second to import: only when writing
     folder.mkdir(parents=True, exist_ok=True)
     k = intrinsics
     (folder / "cameras.txt").write_text(

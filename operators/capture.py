@@ -10,7 +10,6 @@ import numpy as np
 
 from ..core import cameras as cam, camera_files, render_presets
 from ..core.errors import UserError
-from ..core.ground_truth import BarDistance
 from ..core.rng import stream
 from ..core.spec import bar_models, check
 
@@ -23,6 +22,8 @@ def scene_spec(scene) -> dict:
 
 
 def sample_views(scene, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
+    from ..core.ground_truth import BarDistance  # scipy: imported on use, not at register time
+
     spec = scene_spec(scene)
     bars = bar_models(spec)
     structure = cam.structure_of(bars, stream(spec["seed"], "cameras", 1))  # the streams `sample` uses
@@ -50,7 +51,8 @@ class REBAR_OT_sample_cameras(bpy.types.Operator):
             settings.capture_status = f"Error: {exc}"
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        render.configure(context.scene, intrinsics, render_presets.preset(settings.preset), scene_spec(context.scene)["seed"])
+        seed = json.loads(context.scene["rebar_synth_spec"])["seed"]
+        render.configure(context.scene, intrinsics, render_presets.preset(settings.preset), seed)
         render.place_cameras(context.scene, intrinsics, poses)
         settings.capture_status = f"{len(poses)} cameras placed ({settings.sampler})"
         return {"FINISHED"}
