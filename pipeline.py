@@ -122,7 +122,8 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
         bars = bar_models(spec)
         distance = stages.run("ground_truth", BarDistance, bars)
         intrinsics = cam.phone_intrinsics(*options.resolution)
-        views = stages.run("cameras", _cameras, spec, bars, distance, intrinsics, capture_settings(spec, options))
+        views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, intrinsics,
+                           capture_settings(spec, options))
         poses = [v["camera_to_world_opencv"] for v in views]
         names = [f"images/{k:04d}{'.jpg' if options.image_format == 'jpeg' else '.png'}" for k in range(len(poses))]
         camera_files.write_cameras_json(stage_dir / "cameras.json", intrinsics, poses, names)
@@ -150,9 +151,8 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
 
 def _crop(points, colors, n_true, bars, margin):
     """Keep the surroundings within ``margin`` of the bars; the first ``n_true`` (true samples) stay."""
-    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0) - margin
-    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0) + margin
-    inside = np.all((points >= low) & (points <= high), axis=1)
+    low, high = cam.bar_bounds(bars)
+    inside = np.all((points >= low - margin) & (points <= high + margin), axis=1)
     inside[:n_true] = True
     return points[inside], colors[inside], n_true
 
@@ -176,11 +176,6 @@ def _nearest_neighbour_labels(points, n_true, truth, threshold, baked):
     near = np.nonzero(baked.distance[n_true:] <= threshold)[0] + n_true
     out[near] = labels_mod.nearest_neighbour(points[near], truth, threshold)
     return out
-
-
-def _cameras(spec, bars, distance, intrinsics, settings):
-    structure = cam.structure_of(bars, stream(spec["seed"], "cameras", 1))
-    return cam.sample_cameras(structure, intrinsics, settings, stream(spec["seed"], "cameras"), distance)
 
 
 def _render(spec, options, intrinsics, poses, stage_dir, progress):

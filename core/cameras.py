@@ -113,13 +113,26 @@ class Structure:
         return self.size[2] > max(self.size[0], self.size[1])
 
 
+def bar_bounds(bars) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounds of analytic bars (their vertices padded by the radius)."""
+    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
+    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
+    return low, high
+
+
 def structure_of(bars, rng: np.random.Generator, samples: int = 20_000) -> Structure:
     """The bounds of analytic bars and points on their surfaces."""
     from .ground_truth import sample_surface
 
-    low = np.min([b.points.min(0) - b.radius for b in bars], axis=0)
-    high = np.max([b.points.max(0) + b.radius for b in bars], axis=0)
-    return Structure(low, high, sample_surface(bars, samples, rng=rng).points)
+    return Structure(*bar_bounds(bars), sample_surface(bars, samples, rng=rng).points)
+
+
+def sample_for_seed(seed: int, bars, bar_distance, intrinsics: Intrinsics, settings: "CaptureSettings") -> list[dict]:
+    """The cameras of a sample: the same seed streams wherever they are drawn (command line or panel)."""
+    from .rng import stream
+
+    structure = structure_of(bars, stream(seed, "cameras", 1))
+    return sample_cameras(structure, intrinsics, settings, stream(seed, "cameras"), bar_distance)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,6 @@ import numpy as np
 
 from ..core import cameras as cam, camera_files, render_presets
 from ..core.errors import UserError
-from ..core.rng import stream
 from ..core.spec import bar_models, check
 
 
@@ -26,11 +25,10 @@ def sample_views(scene, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
 
     spec = scene_spec(scene)
     bars = bar_models(spec)
-    structure = cam.structure_of(bars, stream(spec["seed"], "cameras", 1))  # the streams `sample` uses
     capture = cam.CaptureSettings(sampler=settings.sampler, views=settings.views,
                                   distance_m=(settings.distance_near_m, settings.distance_far_m)).check()
     intrinsics = cam.phone_intrinsics(settings.resolution_x, settings.resolution_y)
-    views = cam.sample_cameras(structure, intrinsics, capture, stream(spec["seed"], "cameras"), BarDistance(bars))
+    views = cam.sample_for_seed(spec["seed"], bars, BarDistance(bars), intrinsics, capture)
     return intrinsics, [v["camera_to_world_opencv"] for v in views]
 
 
