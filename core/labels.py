@@ -38,7 +38,7 @@ def bake(points: np.ndarray, bar_distance: BarDistance, threshold_m: float = DEF
     ids, distance = bar_distance.query(points, exact_within=threshold_m + EXACT_MARGIN_M)
     rebar = distance <= threshold_m
     role_of = {bar.id: ROLE_CLASS[bar.role] for bar in bar_distance.bars}
-    classes = np.zeros(int(ids.max(initial=0)) + 1, dtype=np.int32)
+    classes = np.zeros(max(role_of) + 1, dtype=np.int32)  # by every bar, not only those near some point
     for bar_id, cls in role_of.items():
         classes[bar_id] = cls
     semantic = np.where(rebar, classes[ids], 0).astype(np.int32)
