@@ -19,6 +19,7 @@ from .core.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
 
 EXIT_USER_ERROR = 2
 EXIT_CANCELLED = 130
+EXIT_RECONSTRUCTION_FAILED = 3  # the sample folder holds the capture and the reason, no points
 EXTENSION_DIR = Path(__file__).resolve().parent
 
 
@@ -115,6 +116,24 @@ def _capture_arguments(parser) -> None:
     parser.add_argument("--images", action=argparse.BooleanOptionalAction, default=None,
                         help="render beauty images (default: yes, except in mesh mode)")
     parser.add_argument("--image-format", default="png", choices=("png", "jpeg"))
+    from .core.sfm import MAPPERS, MATCHERS
+    from .photogrammetry import POSE_SOURCES
+
+    photo = parser.add_argument_group("sfm-mvs mode")
+    photo.add_argument("--pose-source", default="gt-align", choices=POSE_SOURCES,
+                       help="how the model reaches the true frame: camera centres (default), an AprilTag in the "
+                            "scene, or the exact poses (no SfM)")
+    photo.add_argument("--matcher", default="auto", choices=MATCHERS,
+                       help="feature matching (default auto: sequential for walk, exhaustive up to 150 views)")
+    photo.add_argument("--mapper", default="incremental", choices=MAPPERS, help="SfM mapper (default: incremental)")
+    photo.add_argument("--min-registered", type=float, default=0.5,
+                       help="share of images the model must register to count as success (default 0.5)")
+    photo.add_argument("--dense-backend", default="auto", choices=("auto", "cuda", "cpu"),
+                       help="dense stereo: auto picks CUDA PatchMatch where pycolmap has CUDA, else the CPU sweep")
+    photo.add_argument("--icp", action="store_true", help="refine the alignment by ICP against the true surface")
+    photo.add_argument("--apriltag-mm", type=float,
+                       help="place an AprilTag 36h11 of this size beside the bars (default: with --pose-source "
+                            "apriltag, 80 mm)")
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -139,10 +158,18 @@ def _distance(text: str | None) -> tuple[float, float] | None:
 def sample_options(args):
     from .pipeline import SampleOptions
 
+    from .core.sfm import SfmOptions
+    from .photogrammetry import PhotogrammetryOptions
+
+    photogrammetry = PhotogrammetryOptions(pose_source=args.pose_source,
+                                           sfm=SfmOptions(matcher=args.matcher, mapper=args.mapper),
+                                           min_registered=args.min_registered, dense_backend=args.dense_backend,
+                                           icp=args.icp)
     return SampleOptions(mode=args.mode, views=args.views, resolution=_resolution(args.resolution),
                          preset=args.preset, sampler=args.sampler, distance_m=_distance(args.distance),
                          images=args.images, image_format=args.image_format,
-                         gsd_mm=getattr(args, "gsd_mm", None)).check()
+                         gsd_mm=getattr(args, "gsd_mm", None), apriltag_mm=args.apriltag_mm,
+                         photogrammetry=photogrammetry).check()
 
 
 def _parse_params(items: list[str]) -> dict:
@@ -207,6 +234,10 @@ def cmd_sample(args) -> int:
     document = make_spec_from_args(args)
     with tqdm(desc="sample", bar_format="{desc}: {elapsed} {postfix}", leave=False, disable=None) as bar:
         metrics = run_sample(document, options, args.out, progress=lambda what: bar.set_postfix_str(what))
+    if metrics["status"] == "failed":
+        print(f"failed: {metrics['reason']} (wrote {args.out} without points; see its metrics.json)",
+              file=sys.stderr)
+        return EXIT_RECONSTRUCTION_FAILED
     labels = metrics["labels"]
     print(f"wrote {args.out}: {metrics['points']:,} points ({labels['rebar_points']:,} on {labels['instances']} bars), "
           f"{options.views} views, mode {options.mode}, {metrics['total_seconds']:.1f} s")

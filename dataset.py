@@ -5,7 +5,8 @@ into ``DIR/samples/<name>``; a sample folder appears only when complete, so a
 rerun skips what exists and a killed run loses only the samples in flight.
 Afterwards the dataset files are derived from the samples:
 
-- ``dataset.json``: samples, seeds, status (a failure keeps its reason), spec hashes, splits, classes
+- ``dataset.json``: samples, seeds, status (a failure keeps its reason; a failed reconstruction is a
+  complete sample folder without points, kept and not retried on resume), spec hashes, splits, classes
   and software versions.  Timings stay in each sample's metrics.json, so two runs of the same
   command write the same dataset.json.
 - OneFormer3D / mmdet3d (S3DIS-style): ``points/<name>.bin`` float32 (N, 6) x y z r g b (colours 0-255),
@@ -137,7 +138,8 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
             sample_args: list[str]) -> dict:
     from .pipeline import software_versions
 
-    ok = [s for s in seeds if (out / "samples" / sample_name(s) / "metrics.json").is_file()]
+    status = {s: _sample_status(out / "samples" / sample_name(s)) for s in seeds}
+    ok = [s for s in seeds if status[s][0] == "ok"]
     order = np.random.default_rng(seed).permutation(len(ok))
     n_train = int(round(split * len(ok)))
     split_of = {ok[i]: ("train" if rank < n_train else "val") for rank, i in enumerate(order)}
@@ -149,7 +151,7 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
             entry |= {"status": "ok", "split": split_of[s],
                       "spec_sha256": hashlib.sha256((folder / "spec.json").read_bytes()).hexdigest()}
         else:
-            entry |= {"status": "failed", "reason": failures.get(s, "no complete sample folder")}
+            entry |= {"status": "failed", "reason": status[s][1] or failures.get(s, "no complete sample folder")}
         samples.append(entry)
     splits = {name: [sample_name(s) for s in ok if split_of[s] == name] for name in ("train", "val")}
     _write_oneformer3d(out, ok, splits)
@@ -167,6 +169,15 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
     tmp.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
     os.replace(tmp, out / "dataset.json")
     return document
+
+
+def _sample_status(folder: Path) -> tuple[str | None, str | None]:
+    """("ok" | "failed" | None, reason): a failed reconstruction is a complete sample with no points."""
+    path = folder / "metrics.json"
+    if not path.is_file():
+        return None, None
+    metrics = json.loads(path.read_text(encoding="utf-8"))
+    return metrics.get("status", "ok"), metrics.get("reason")
 
 
 def _sample_software(out: Path, ok: list[int]) -> dict | None:

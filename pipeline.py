@@ -4,10 +4,13 @@ Reconstruction modes:
 - ``mesh``: uniform sampling of the true surfaces (bars and ground), the
   simple baseline the synthetic-data paper argues against; needs no render.
 - ``depth``: only what the cameras see, from the renderer's exact depth,
-  degraded by the MVS-like error model of core/depth_model.py.
-The photogrammetric ``sfm-mvs`` mode plugs into ``RECONSTRUCTORS``.
+  degraded by the MVS-like error model of core/depth_model.py;
+- ``sfm-mvs``: photogrammetry on the renders (photogrammetry.py): SfM, dense
+  stereo and fusion, brought into the true frame by the pose source.
 
-The sample is written into a staging folder and moved into place whole.
+The sample is written into a staging folder and moved into place whole.  A
+reconstruction that fails is a result too: the folder holds the capture and a
+metrics.json with status ``failed`` and the reason, and no labelled points.
 """
 
 from __future__ import annotations
@@ -31,12 +34,16 @@ from .core.errors import UserError
 from .core.ground_truth import BarDistance, sample_surface
 from .core.output import staged_folder
 from .core.rng import stream
-from .core.spec import bar_models, dumps
+from .core.spec import DEFAULT_GSD_MM, bar_models, dumps
+from .photogrammetry import PhotogrammetryOptions, ReconstructionFailed
 
 EXTENSION_DIR = Path(__file__).resolve().parent
-MODES = ("mesh", "depth")
+MODES = ("mesh", "depth", "sfm-mvs")
 DISTANCE_BY_LAYOUT = {"column": (0.3, 0.5)}  # the inspection paper; everything else: the synthetic-data paper's 0.7 m
 DEFAULT_DISTANCE = (0.6, 0.8)
+DEFAULT_APRILTAG_MM = 80.0
+APRILTAG_GAP_M = 0.02  # between the bars' bounds and the tag card
+APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
 GT_SPACING_M = 1.5e-3  # true-surface samples for the paper's nearest-neighbour labels and gt_points.ply
 
 
@@ -53,7 +60,9 @@ class SampleOptions:
     label_threshold_m: float = labels_mod.DEFAULT_THRESHOLD_M
     crop_margin_m: float = 0.25  # keep the surroundings this far around the bars, as a user crops a scan
     gsd_mm: float | None = None  # level-of-detail target; default: the capture's nearest distance / focal
+    apriltag_mm: float | None = None  # an AprilTag beside the bars; default: 80 mm with --pose-source apriltag
     depth_model: DepthErrorModel = field(default_factory=DepthErrorModel)
+    photogrammetry: PhotogrammetryOptions = field(default_factory=PhotogrammetryOptions)
 
     def check(self) -> "SampleOptions":
         if self.mode not in MODES:
@@ -65,7 +74,13 @@ class SampleOptions:
             raise UserError(f"{self.views} is not allowed; allowed: 1 to 2000 views", field="--views")
         if self.image_format not in ("png", "jpeg"):
             raise UserError(f"{self.image_format!r} is not allowed; allowed: png, jpeg", field="--image-format")
+        if self.mode == "sfm-mvs" and self.images is False:
+            raise UserError("sfm-mvs reconstructs from the renders; leave out --no-images", field="--no-images")
+        if not 0.0 <= self.photogrammetry.min_registered <= 1.0:
+            raise UserError(f"{self.photogrammetry.min_registered} is not allowed; allowed: a share in [0, 1]",
+                            field="--min-registered")
         render_presets.preset(self.preset)
+        self.photogrammetry.sfm.check()
         return self
 
     @property
@@ -109,7 +124,32 @@ def prepare_spec(spec: dict, options: SampleOptions) -> dict:
                        "resolution": list(options.resolution), "preset": options.preset,
                        "intrinsics": intrinsics.to_dict(), "mode": options.mode}
     spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
+    _ground_texture_for_capture(spec)
+    _place_apriltag(spec, options)
     return spec
+
+
+def _ground_texture_for_capture(spec: dict) -> None:
+    """The ground's texture grain follows the capture's GSD: the drawn scale is meant for the default
+    GSD, and a grain under a pixel is no texture to SfM but aliasing that changes from view to view."""
+    ground = spec["ground"]
+    if ground["type"] != "none" and ground.get("texture_follows_capture", True):
+        ground["texture_scale"] = round(ground["texture_scale"] * DEFAULT_GSD_MM / spec["geometry"]["target_gsd_mm"], 6)
+        ground["texture_follows_capture"] = False  # applied: the written spec replays as it is
+
+
+def _place_apriltag(spec: dict, options: SampleOptions) -> None:
+    """An AprilTag card on the ground beside the bars (the -y side), where none is in the spec."""
+    wanted = options.apriltag_mm or (DEFAULT_APRILTAG_MM if options.photogrammetry.pose_source == "apriltag" else None)
+    if wanted is None or any(m["type"] == "apriltag" for m in spec["markers"]):
+        return
+    from .core.apriltag import texture_side_m
+
+    size = wanted / 1000
+    low, high = cam.bar_bounds(bar_models(spec))
+    centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - texture_side_m(size) / 2, APRILTAG_LIFT_M]
+    spec["markers"].append({"type": "apriltag", "family": "36h11", "id": 0, "size_m": size,
+                            "center_m": [round(v, 6) for v in centre], "yaw_deg": 0.0})
 
 
 def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable[[str], None] | None = None) -> dict:
@@ -134,8 +174,14 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             stages.run("masks", _write_masks, spec, rendered["data"], stage_dir, names, intrinsics)
         truth = stages.run("gt_points", sample_surface, bars, density_per_m2=1 / GT_SPACING_M ** 2,
                            rng=stream(spec["seed"], "reconstruction", 1))
-        points, colors, n_true = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options, bars,
-                                            intrinsics, poses, rendered, truth)
+        try:
+            points, colors, n_true = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options,
+                                                bars, intrinsics, poses, rendered, truth,
+                                                capture=_Capture(stage_dir, names, progress, stages))
+        except ReconstructionFailed as failure:
+            metrics = _failed_metrics(spec, options, stages, rendered, failure)
+            (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
+            return metrics
         points, colors, n_true = _crop(points, colors, n_true, bars, options.crop_margin_m)
         baked = stages.run("labels", _labels, points, n_true, truth, distance, options.label_threshold_m,
                            0.0 if spec["ground"]["type"] != "none" else None)
@@ -143,6 +189,10 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
                         options.label_threshold_m, baked)
         stages.run("write_points", _write_point_files, stage_dir, truth, points, colors, baked)
         metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
+        if options.mode == "sfm-mvs":
+            metrics["photogrammetry"] = stages.records.pop("photogrammetry_details")
+            metrics["quality"] = stages.run("quality", _quality, spec, points, rendered, intrinsics, poses,
+                                            distance)
         (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
     return metrics
 
@@ -202,12 +252,15 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
     tick = (lambda what: (lambda k: progress(f"{what} {k}/{len(poses)}"))) if progress else (lambda what: None)
     images = []
     start = time.perf_counter()
+    exposure = None
     if options.renders_images:
+        with tempfile.TemporaryDirectory(dir=stage_dir, prefix=".metering-") as metering:
+            exposure = render.meter_exposure(scene, cameras, Path(metering))
         images = render.render_views(scene, cameras, stage_dir / "images", options.image_format, tick("render"))
     beauty = time.perf_counter() - start
     with tempfile.TemporaryDirectory(dir=stage_dir, prefix=".data_pass-") as data_dir:
         data = render.render_data_pass(scene, cameras, Path(data_dir), tick("data pass"))
-    return {"device": device, "images": images, "data": data,
+    return {"device": device, "images": images, "data": data, "exposure_ev": exposure,
             "seconds": {"beauty": round(beauty, 3), "data_pass": round(time.perf_counter() - start - beauty, 3)}}
 
 
@@ -226,7 +279,16 @@ def _write_masks(spec, data, stage_dir, names, intrinsics):
     (stage_dir / "coco.json").write_text(json.dumps(coco.document(images, anns)) + "\n", encoding="utf-8")
 
 
-def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth):
+@dataclass
+class _Capture:
+    """What a reconstructor may need besides the scene: where the sample is written, and reporting."""
+    stage_dir: Path
+    names: list
+    progress: Callable[[str], None] | None
+    stages: _Stages
+
+
+def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
     """The uniform true-surface samples themselves (one every GT_SPACING_M), and the ground under the bars."""
     rng = stream(spec["seed"], "reconstruction")
     points, colors = truth.points, _bar_palette(spec)[truth.bar_id]
@@ -240,7 +302,7 @@ def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth):
     return points, colors, len(truth.points)
 
 
-def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth):
+def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
     """What the cameras see, degraded view by view, merged on a GSD-sized voxel grid."""
     rng = stream(spec["seed"], "reconstruction")
     all_points, all_colors = [], []
@@ -271,7 +333,30 @@ def _colors_at(images, k, pixels, spec, instance):
     return image[pixels[:, 1], pixels[:, 0]]
 
 
-RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points}
+def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
+    """SfM + MVS on the renders, in the true frame (see photogrammetry.py); per-stage times join the sample's."""
+    from . import photogrammetry
+
+    markers = [m for m in spec.get("markers", []) if m.get("type") == "apriltag"]
+    result = photogrammetry.reconstruct(
+        capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics, poses,
+        spec["capture"]["sampler"], options.photogrammetry, capture.stage_dir / ".photogrammetry",
+        marker=markers[0] if markers else None, true_surface=truth.points,
+        progress=capture.progress, seed=spec["seed"])
+    capture.stages.records["photogrammetry_details"] = result.details
+    return result.points, result.colors, 0
+
+
+RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points, "sfm-mvs": _photogrammetry_points}
+
+
+def _quality(spec, points, rendered, intrinsics, poses, distance):
+    from .core import quality
+
+    visible, on_bar = quality.visible_surface([view.depth for view in rendered["data"]],
+                                              [view.instance for view in rendered["data"]], intrinsics, poses)
+    ground_z = 0.0 if spec["ground"]["type"] != "none" else None
+    return quality.quality(points, visible, on_bar, distance, ground_z)
 
 
 def _write_point_files(stage_dir, truth, points, colors, baked):
@@ -295,6 +380,15 @@ def software_versions() -> dict:
     return versions
 
 
+def _failed_metrics(spec, options, stages, rendered, failure: ReconstructionFailed) -> dict:
+    stages.records.pop("photogrammetry_details", None)
+    return {"status": "failed", "reason": failure.reason, "mode": options.mode, "seed": spec["seed"],
+            "layout": spec["layout"]["rule"], "capture": spec["capture"],
+            "device": rendered["device"] if rendered else None, "stages": stages.records,
+            "total_seconds": round(stages.total, 3), "photogrammetry": failure.details,
+            "software": software_versions()}
+
+
 def _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance) -> dict:
     from .core.ground_truth import rib_tolerance
 
@@ -308,6 +402,7 @@ def _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance
         "capture": spec["capture"],
         "device": rendered["device"] if rendered else None,
         "render_seconds": rendered["seconds"] if rendered else None,
+        "exposure_ev": rendered["exposure_ev"] if rendered else None,
         "stages": stages.records,
         "total_seconds": round(stages.total, 3),
         "points": int(len(points)),

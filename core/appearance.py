@@ -74,4 +74,5 @@ def random_ground(seed: int, kind: str | None = None) -> dict:
     drawn = ("concrete", "plywood", "soil")[int(rng.integers(3))]
     kind = kind or drawn
     return {"type": kind, "size_m": 4.0, "texture_scale": float(rng.uniform(200.0, 320.0)),
+            "texture_follows_capture": True,
             "color_jitter": float(rng.uniform(0.0, 1.0)), "texture_offset": float(rng.uniform(0.0, 1000.0))}

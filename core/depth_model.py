@@ -101,12 +101,17 @@ def _holes(shape, model: DepthErrorModel, rng) -> np.ndarray:
     return field < np.quantile(field, model.hole_fraction)
 
 
+def voxel_keys(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """One int64 per voxel (21 bits an axis: +-1 km at 1 mm), cheaper to sort than rows."""
+    keys = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)
+    return (keys[:, 0] << 42) | (keys[:, 1] << 21) | keys[:, 2]
+
+
 def merge(points: np.ndarray, colors: np.ndarray, voxel_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Fuse the views: one point per occupied voxel, the mean of what fell into it."""
     if voxel_m <= 0 or not len(points):
         return points, colors
-    keys = np.floor(points / voxel_m).astype(np.int64) + (1 << 20)
-    packed = (keys[:, 0] << 42) | (keys[:, 1] << 21) | keys[:, 2]
+    packed = voxel_keys(points, voxel_m)
     order = np.argsort(packed)
     packed = packed[order]
     starts = np.flatnonzero(np.r_[True, packed[1:] != packed[:-1]])

@@ -32,7 +32,9 @@ MAX_DIAMETER_MM = 100.0
 MAX_BEND_RADIUS_M = 10_000.0  # a gentle bow of a long bar is a bend of kilometre radius
 DEFAULT_GSD_MM = 0.91  # a 26 mm-equivalent phone camera at 1024 x 768 (f = 769 px), 0.7 m away
 TOP_LEVEL_FIELDS = ("schema", "version", "seed", "units", "layout", "bars", "geometry",
-                    "appearance", "lighting", "ground", "capture", "defects")
+                    "appearance", "lighting", "ground", "capture", "defects", "markers")
+MARKER_FIELDS = ("type", "family", "id", "size_m", "center_m", "yaw_deg")
+APRILTAG_36H11_IDS = 587
 BAR_FIELDS = ("id", "role", "designation", "diameter_mm", "centerline_m", "bend_radius_m",
               "ribs", "appearance")
 RIB_FIELDS = ("type", "height_mm", "spacing_mm", "angle_deg")
@@ -113,6 +115,12 @@ def normalize(spec: dict) -> dict:
     out.setdefault("lighting", appearance.random_lighting(seed))
     out.setdefault("ground", appearance.random_ground(seed))
     out.setdefault("capture", {})
+    out.setdefault("markers", [])
+    for marker in out["markers"] if isinstance(out["markers"], list) else []:
+        if isinstance(marker, dict):
+            marker.setdefault("type", "apriltag")
+            marker.setdefault("family", "36h11")
+            marker.setdefault("yaw_deg", 0.0)
     bars = out.get("bars")
     if isinstance(bars, list):
         for bar in bars:
@@ -169,6 +177,7 @@ def problems(spec: dict) -> list[str]:
         errs.append(f"units: {spec.get('units')!r} is not allowed; a spec is in meters ('m')")
     _integer(spec.get("seed"), "seed", 0, 2**32 - 1, errs)
     _check_section_types(spec, errs)
+    _check_markers(spec.get("markers"), errs)
     bars = spec.get("bars")
     if not isinstance(bars, list) or not bars:
         errs.append("bars: must be a non-empty list of bars")
@@ -204,12 +213,41 @@ def _check_section_types(spec: dict, errs: list[str]) -> None:
     if isinstance(ground, dict):
         _choice(ground.get("type"), "ground.type", GROUND_TYPES, errs)
         _number(ground.get("size_m", 4.0), "ground.size_m", 0.0, MAX_EXTENT_M, errs, low_open=True)
+        if not isinstance(ground.get("texture_follows_capture", True), bool):
+            errs.append(f"ground.texture_follows_capture: {ground['texture_follows_capture']!r} is not allowed; "
+                        "allowed: true (scale the texture to the capture's GSD) or false")
     lighting = spec.get("lighting")
     if isinstance(lighting, dict):
         _choice(lighting.get("type"), "lighting.type", LIGHTING_TYPES, errs)
         _number(lighting.get("strength", 1.0), "lighting.strength", 0.0, 100.0, errs)
         if lighting.get("type") == "hdri" and not isinstance(lighting.get("file"), str):
             errs.append("lighting.file: an HDRI lighting needs a file (a path or 'builtin:<name>')")
+
+
+def _check_markers(markers, errs: list[str]) -> None:
+    """Calibration targets: AprilTags of family 36h11, lying where the spec puts them (``center_m``)."""
+    if not isinstance(markers, list):
+        errs.append("markers: must be a list of markers")
+        return
+    for i, marker in enumerate(markers):
+        path = f"markers[{i}]"
+        if not isinstance(marker, dict):
+            errs.append(f"{path}: must be a JSON object")
+            continue
+        for key in marker:
+            if key not in MARKER_FIELDS:
+                errs.append(f"{path}.{key}: unknown field; allowed: {', '.join(MARKER_FIELDS)}")
+        _choice(marker.get("type"), f"{path}.type", ("apriltag",), errs)
+        _choice(marker.get("family"), f"{path}.family", ("36h11",), errs)
+        _integer(marker.get("id"), f"{path}.id", 0, APRILTAG_36H11_IDS - 1, errs)
+        _number(marker.get("size_m"), f"{path}.size_m", 0.0, 2.0, errs, low_open=True)
+        _number(marker.get("yaw_deg"), f"{path}.yaw_deg", -360.0, 360.0, errs)
+        centre = marker.get("center_m")
+        if (not isinstance(centre, list) or len(centre) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                           and abs(v) <= MAX_EXTENT_M for v in centre)):
+            errs.append(f"{path}.center_m: {centre!r} is not allowed; allowed: [x, y, z] in meters, "
+                        f"each within +-{MAX_EXTENT_M:g}")
 
 
 def _check_bar(bar, path: str, errs: list[str]) -> None:

@@ -15,8 +15,8 @@ import bpy
 from .builder import Tree
 
 STEEL = "RebarSynth Steel v2"
-GROUNDS = {"concrete": "RebarSynth Ground Concrete v2", "plywood": "RebarSynth Ground Plywood v2",
-           "soil": "RebarSynth Ground Soil v2"}
+GROUNDS = {"concrete": "RebarSynth Ground Concrete v3", "plywood": "RebarSynth Ground Plywood v3",
+           "soil": "RebarSynth Ground Soil v3"}
 # Texture detail (octaves) and bump cost render time on the CPU: every octave is another noise
 # evaluation per shading point and Bump evaluates its height three times.  These levels keep
 # millimetre texture for matching at about half the cost of 8-10 octaves with bump everywhere.
@@ -90,7 +90,11 @@ def ground_material(kind: str):
     fine = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 4.0, "Roughness": 0.6},
                   noise_type="FBM")
     cells = t.node("ShaderNodeTexVoronoi", {"Vector": coords, "Scale": 0.4})
-    value = t.math("MULTIPLY", fine.outputs["Fac"], t.math("ADD", 0.55, t.math("MULTIPLY", cells.outputs["Distance"], 0.6)))
+    # fBM noise sits near 0.5 (a standard deviation of about 0.07): stretched to the full range it
+    # gives SIFT's contrast threshold corners to find, where the raw noise gave a few hundred per image.
+    stretched = t.node("ShaderNodeMapRange", {"Value": fine.outputs["Fac"], "From Min": 0.35, "From Max": 0.65})
+    value = t.math("MULTIPLY", stretched.outputs["Result"],
+                   t.math("ADD", 0.55, t.math("MULTIPLY", cells.outputs["Distance"], 0.6)))
     if kind == "plywood":
         grain = t.node("ShaderNodeTexWave", {"Vector": coords, "Scale": 0.02, "Distortion": 6.0, "Detail": 4.0},
                        wave_type="BANDS")

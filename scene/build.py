@@ -18,6 +18,7 @@ from ..core.ground_truth import rib_tolerance
 from ..core.spec import BarModel, bar_models, dumps
 from ..nodes.bar import RIB_TYPE_INDEX, bar_group
 from ..nodes.materials import ground_material, steel_material
+from .markers import add_markers
 from . import lighting
 
 COLLECTION = "Rebar Synth"
@@ -30,6 +31,7 @@ class BuildResult:
     bar_objects: dict[int, bpy.types.Object] = field(default_factory=dict)
     details: dict[int, lod.Detail] = field(default_factory=dict)
     ground: bpy.types.Object | None = None
+    markers: list = field(default_factory=list)
 
 
 def bar_object_name(bar_id: int) -> str:
@@ -82,6 +84,7 @@ def build(spec: dict, *, assets_dir: Path, scene: bpy.types.Scene | None = None,
         if progress and (k % 50 == 0 or k == len(models) - 1):
             progress((k + 1) / len(models))
     result.ground = _ground(spec["ground"], models, env_coll)
+    result.markers = add_markers(spec.get("markers", []), env_coll)
     lighting.apply(spec["lighting"], scene, env_coll, assets_dir)
     scene["rebar_synth_spec"] = dumps(spec)  # the .blend carries the spec that made it
     scene["rebar_synth_rib_tolerance_m"] = rib_tolerance(models, geometry["level_of_detail"], gsd)

@@ -88,6 +88,47 @@ def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np
     return cameras
 
 
+METERING_VIEWS = 3
+METERING_SCALE_PERCENT = 12
+MIDDLE_GREY = 0.18
+
+
+def meter_exposure(scene, cameras, folder: Path) -> float:
+    """Auto-exposure as a phone does it, locked for the whole capture: a tiny render of a few views
+    sets the exposure (EV) that brings their mean linear luminance to middle grey.  A physical sky
+    with its sun otherwise burns the ground to white, and a white ground has no texture for SfM."""
+    picks = [cameras[int(k)] for k in np.linspace(0, len(cameras) - 1, min(METERING_VIEWS, len(cameras)))]
+    saved = (scene.cycles.samples, scene.cycles.use_denoising, scene.render.resolution_percentage,
+             scene.view_settings.exposure)
+    scene.cycles.samples, scene.cycles.use_denoising = 4, False
+    scene.render.resolution_percentage = METERING_SCALE_PERCENT
+    scene.view_settings.exposure = 0.0
+    settings = scene.render.image_settings
+    settings.file_format, settings.color_mode, settings.color_depth = "OPEN_EXR", "RGB", "32"
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        paths = _render_each(scene, picks, folder, ".exr", None)
+    finally:
+        (scene.cycles.samples, scene.cycles.use_denoising, scene.render.resolution_percentage,
+         scene.view_settings.exposure) = saved
+    luminance = np.mean([_mean_luminance(path) for path in paths])
+    exposure = float(np.clip(np.log2(MIDDLE_GREY / max(luminance, 1e-6)), -12.0, 12.0))
+    scene.view_settings.exposure = exposure
+    return exposure
+
+
+def _mean_luminance(path: Path) -> float:
+    image = bpy.data.images.load(str(path))
+    try:
+        image.colorspace_settings.name = "Non-Color"
+        pixels = np.empty(image.size[0] * image.size[1] * 4, dtype=np.float32)
+        image.pixels.foreach_get(pixels)
+    finally:
+        bpy.data.images.remove(image)
+    rgb = pixels.reshape(-1, 4)[:, :3]
+    return float((rgb @ np.array([0.2126, 0.7152, 0.0722])).mean())
+
+
 def render_views(scene, cameras, folder: Path, image_format: str = "png",
                  progress: Callable[[int], None] | None = None, start: int = 0) -> list[Path]:
     """The beauty image of every view: images/0000.png, ... (numbered from ``start``)

@@ -126,7 +126,7 @@ def test_appearance_and_light_come_from_the_spec(empty_blend):
     obj = result.bar_objects[1]
     assert obj.evaluated_get(depsgraph).data.materials[0].name == "RebarSynth Steel v2"
     assert list(obj["rebar_base_color"]) == pytest.approx(spec["bars"][0]["appearance"]["base_color"])
-    assert result.ground.data.materials[0].name == "RebarSynth Ground Plywood v2"
+    assert result.ground.data.materials[0].name == "RebarSynth Ground Plywood v3"
     world = bpy.context.scene.world
     environment = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeTexEnvironment")
     assert tuple(environment.image.size) == (512, 256)

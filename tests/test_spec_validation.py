@@ -73,6 +73,13 @@ MALFORMED = [
     ("zero GSD", _set("geometry", {"target_gsd_mm": 0}), "geometry.target_gsd_mm"),
     ("unknown ground", _set("ground", {"type": "grass"}), "ground.type"),
     ("unknown lighting", _set("lighting", {"type": "laser"}), "lighting.type"),
+    ("markers not a list", _set("markers", {"id": 0}), "markers:"),
+    ("AprilTag id past the family", _set("markers", [{"id": 587, "size_m": 0.08, "center_m": [0, 0, 0]}]),
+     "markers[0].id"),
+    ("AprilTag of zero size", _set("markers", [{"id": 0, "size_m": 0, "center_m": [0, 0, 0]}]), "markers[0].size_m"),
+    ("AprilTag without a place", _set("markers", [{"id": 0, "size_m": 0.08}]), "markers[0].center_m"),
+    ("unknown tag family", _set("markers", [{"family": "16h5", "id": 0, "size_m": 0.08, "center_m": [0, 0, 0]}]),
+     "markers[0].family"),
 ]
 
 

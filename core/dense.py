@@ -1,0 +1,147 @@
+"""Dense reconstruction: a COLMAP workspace, depth and normal maps from the best backend, fusion.
+
+Backends: pycolmap's PatchMatch stereo where this pycolmap has CUDA (the
+``pycolmap-cuda12`` package), else the CPU multi-view plane sweep of
+core/dense_cpu.py.  Either way the maps land in the workspace in COLMAP's
+format and pycolmap's CPU stereo fusion merges them, checking every point
+against its neighbours' depth, reprojection and normal.
+
+Pixel convention: our depth at pixel (c, r) belongs to the ray through
+(c + 0.5, r + 0.5) (cameras.py), while the fusion back-projects at (c, r).
+Fusion therefore runs on cameras whose principal point is moved by -0.5 px,
+which makes both say the same; without it every fused point is off by half
+a pixel (about 0.6 mm at 0.7 m and 640 px).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .sfm import cancellable
+
+BACKENDS = ("auto", "cuda", "cpu")
+
+
+@dataclass(frozen=True)
+class FusionOptions:
+    min_num_pixels: int = 3  # views that must agree on a point; COLMAP's 5 is for 50+ overlapping views
+    max_reproj_error_px: float = 2.0
+    max_depth_error: float = 0.01
+    max_normal_error_deg: float = 20.0  # our normals come from depth gradients, noisier than PatchMatch's
+
+    def pycolmap(self):
+        import pycolmap
+
+        options = pycolmap.StereoFusionOptions()
+        options.min_num_pixels = self.min_num_pixels
+        options.max_reproj_error = self.max_reproj_error_px
+        options.max_depth_error = self.max_depth_error
+        options.max_normal_error = self.max_normal_error_deg
+        return options
+
+
+@dataclass
+class DenseResult:
+    points: np.ndarray  # N x 3, the frame of the sparse model given
+    colors: np.ndarray  # N x 3 uint8
+    backend: str
+    seconds: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"backend": self.backend, "points": int(len(self.points)), "seconds": self.seconds}
+
+
+def choose_backend(requested: str = "auto") -> str:
+    import pycolmap
+
+    if requested == "auto":
+        return "cuda" if pycolmap.has_cuda else "cpu"
+    return requested
+
+
+def make_workspace(reconstruction, image_dir: Path, workspace: Path) -> Path:
+    """COLMAP's dense layout (images/, sparse/, stereo/) for the registered images."""
+    import pycolmap
+
+    sparse = workspace.parent / f"{workspace.name}-sparse-input"
+    sparse.mkdir(parents=True, exist_ok=True)
+    reconstruction.write(sparse)
+    cancellable(pycolmap.undistort_images, workspace, sparse, image_dir)
+    return workspace
+
+
+def reconstruct(workspace: Path, backend: str, stereo_options=None, fusion: FusionOptions = FusionOptions(),
+                progress: Callable[[int, int], None] | None = None) -> DenseResult:
+    """Depth maps by ``backend``, then fusion; returns the fused points with their colours."""
+    import pycolmap
+
+    seconds = {}
+    start = time.perf_counter()
+    reconstruction = pycolmap.Reconstruction(workspace / "sparse")
+    if backend == "cuda":
+        _shift_principal_points(workspace, reconstruction)
+        cancellable(pycolmap.patch_match_stereo, workspace)
+        input_type = "geometric"
+    else:
+        _cpu_depth_maps(workspace, reconstruction, stereo_options, progress)
+        _shift_principal_points(workspace, reconstruction)
+        input_type = "geometric"
+    seconds["depth_maps"] = round(time.perf_counter() - start, 3)
+    start = time.perf_counter()
+    fused = cancellable(pycolmap.stereo_fusion, workspace / "fused.ply", workspace, input_type=input_type,
+                        options=fusion.pycolmap(), output_type="ply")
+    seconds["fusion"] = round(time.perf_counter() - start, 3)
+    points, colors = _fused_arrays(fused)
+    return DenseResult(points, colors, backend, seconds)
+
+
+def _fused_arrays(fused) -> tuple[np.ndarray, np.ndarray]:
+    if fused is None or fused.num_points3D() == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint8)
+    points = fused.points3D.values()
+    return (np.array([point.xyz for point in points]), np.array([point.color for point in points], dtype=np.uint8))
+
+
+def _shift_principal_points(workspace: Path, reconstruction) -> None:
+    for camera in reconstruction.cameras.values():
+        fx, fy, cx, cy = camera.params
+        camera.params = [fx, fy, cx - 0.5, cy - 0.5]
+    reconstruction.write(workspace / "sparse")
+
+
+def registered_views(reconstruction) -> list:
+    """(name, K, camera_to_world) of each registered image, by name."""
+    views = []
+    for image in sorted(reconstruction.images.values(), key=lambda image: image.name):
+        if not image.has_pose:
+            continue
+        world_to_camera = np.vstack([np.asarray(image.cam_from_world().matrix()), [0.0, 0.0, 0.0, 1.0]])
+        views.append((image.name, reconstruction.cameras[image.camera_id].calibration_matrix(),
+                      np.linalg.inv(world_to_camera)))
+    return views
+
+
+def _cpu_depth_maps(workspace: Path, reconstruction, stereo_options, progress) -> None:
+    import cv2
+    import pycolmap
+
+    from . import dense_cpu
+
+    views = registered_views(reconstruction)
+    images = [cv2.imread(str(workspace / "images" / name), cv2.IMREAD_COLOR)[..., ::-1] for name, _, _ in views]
+    sparse_points = np.array([point.xyz for point in reconstruction.points3D.values()]).reshape(-1, 3)
+    maps = dense_cpu.dense_depth_maps(images, views[0][1], [pose for _, _, pose in views], sparse_points,
+                                      stereo_options or dense_cpu.StereoOptions(), progress=progress)
+    stereo = workspace / "stereo"
+    for (name, _, _), (depth, normal) in zip(views, maps):
+        valid = depth[depth > 0]
+        low, high = (float(valid.min()), float(valid.max())) if len(valid) else (0.0, 1.0)
+        pycolmap.DepthMap.from_array(depth.astype(np.float32), low, high).write(
+            stereo / "depth_maps" / f"{name}.geometric.bin")
+        pycolmap.NormalMap.from_array(normal.astype(np.float32)).write(
+            stereo / "normal_maps" / f"{name}.geometric.bin")

@@ -1,0 +1,209 @@
+"""AprilTag scale calibration (bpy-free) on views synthesised with OpenCV.
+
+The renderer here is written from the layout and placement the module
+documents (texture: marker plus quiet zone; flat tag: image +x -> world +x,
+image +y -> world -y, turned by yaw), not from ``tag_corners_world``, so the
+corner order and axis mapping a Blender renderer must reproduce are tested too.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from rebar_synth.core import apriltag
+from rebar_synth.core.cameras import look_at, phone_intrinsics
+from rebar_synth.core.errors import UserError
+
+WIDTH, HEIGHT = 320, 240
+SUPERSAMPLE = 2
+TAG_ID, SIZE_M, YAW = 7, 0.08, math.radians(25.0)
+CENTER = np.array([0.02, -0.01, 0.0])
+QUIET = 1
+PIXELS_PER_CELL = 16
+BACKGROUND_M = 0.5  # side of the textured floor around the tag
+
+
+def _intrinsics(scale: int = 1) -> np.ndarray:
+    # Our pixel convention scales exactly: pixel edges map onto pixel edges.
+    return phone_intrinsics(WIDTH, HEIGHT).matrix * np.array([[scale], [scale], [1]])
+
+
+def _opencv_pixel_shift(shift: float) -> np.ndarray:
+    return np.array([[1.0, 0.0, shift], [0.0, 1.0, shift], [0.0, 0.0, 1.0]])
+
+
+def _plane_to_texture_opencv(side_m: float, pixels: int, center, yaw: float) -> np.ndarray:
+    """3x3 map from homogeneous world (x, y, 1) on z = 0 to texture pixels (OpenCV convention)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    # Tag frame coordinates (right, up) of a world point, then texture pixels: +x right, +y down.
+    world_to_tag = np.array([[c, s, -(c * center[0] + s * center[1])],
+                             [-s, c, s * center[0] - c * center[1]], [0, 0, 1]])
+    per_m = pixels / side_m
+    tag_to_texture = np.array([[per_m, 0.0, pixels / 2], [0.0, -per_m, pixels / 2], [0, 0, 1]])
+    return _opencv_pixel_shift(-0.5) @ tag_to_texture @ world_to_tag
+
+
+def _plane_to_image_opencv(K: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """3x3 homography from world (x, y, 1) on z = 0 to image pixels (OpenCV convention)."""
+    P = K @ np.linalg.inv(pose)[:3, :]
+    return _opencv_pixel_shift(-0.5) @ P[:, [0, 1, 3]]
+
+
+def _background(rng: np.random.Generator, pixels: int = 1024) -> np.ndarray:
+    """Mild blotchy grey texture, darker than the quiet zone so the tag stands out as on a real floor."""
+    noise = rng.normal(0.0, 1.0, (pixels // 16, pixels // 16)).astype(np.float32)
+    smooth = cv2.resize(noise, (pixels, pixels), interpolation=cv2.INTER_CUBIC)
+    return np.clip(150 + 25 * smooth, 60, 230).astype(np.float32)
+
+
+def render(pose: np.ndarray, rng: np.random.Generator, noise_sigma: float = 1.0) -> np.ndarray:
+    """uint8 320x240 view of the tag on a textured floor: linear warps at 2x, then area downsampling."""
+    K2 = _intrinsics(SUPERSAMPLE)
+    size = (WIDTH * SUPERSAMPLE, HEIGHT * SUPERSAMPLE)
+    plane_to_image = _plane_to_image_opencv(K2, pose)
+
+    def warp(texture, side_m, center, yaw, border=cv2.BORDER_CONSTANT):
+        texture_to_image = plane_to_image @ np.linalg.inv(_plane_to_texture_opencv(side_m, texture.shape[0],
+                                                                                    center, yaw))
+        return cv2.warpPerspective(texture, texture_to_image, size, flags=cv2.INTER_LINEAR,
+                                   borderMode=border, borderValue=0)
+
+    tag = apriltag.tag_image(TAG_ID, PIXELS_PER_CELL, QUIET).astype(np.float32)
+    tag_side = apriltag.texture_side_m(SIZE_M, QUIET)
+    floor = warp(_background(rng), BACKGROUND_M, (0.0, 0.0), 0.0, border=cv2.BORDER_REFLECT)
+    tag_view = warp(tag, tag_side, CENTER, YAW)
+    coverage = warp(np.ones_like(tag), tag_side, CENTER, YAW)
+    image = coverage * tag_view + (1.0 - coverage) * floor
+    image = cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
+    image += rng.normal(0.0, noise_sigma, image.shape)
+    return np.clip(image + 0.5, 0, 255).astype(np.uint8)
+
+
+def sample_poses(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Cameras 0.3-0.7 m from the tag, 35-85 deg above the floor, all round, aimed near the tag."""
+    poses = []
+    for k in range(count):
+        distance = rng.uniform(0.3, 0.7)
+        azimuth = 2 * math.pi * (k + rng.uniform(0.0, 0.8)) / count
+        elevation = math.radians(rng.uniform(35.0, 85.0))
+        offset = np.array([math.cos(elevation) * math.cos(azimuth), math.cos(elevation) * math.sin(azimuth),
+                           math.sin(elevation)])
+        target = CENTER + np.r_[rng.uniform(-0.02, 0.02, 2), 0.0]
+        poses.append(look_at(CENTER + distance * offset, target))
+    return poses
+
+
+@pytest.fixture(scope="module")
+def scene():
+    rng = np.random.default_rng(3)
+    poses = sample_poses(rng, 10)
+    images = [render(pose, rng) for pose in poses]
+    return poses, images
+
+
+def true_corners_px(pose: np.ndarray, K: np.ndarray) -> np.ndarray:
+    return apriltag.project(apriltag.tag_corners_world(CENTER, SIZE_M, YAW), K, pose)
+
+
+def test_texture_holds_the_marker_where_documented():
+    image = apriltag.tag_image(TAG_ID, pixels_per_cell=4, quiet_zone_cells=QUIET)
+    assert image.dtype == np.uint8 and image.shape == (40, 40)
+    start, end = apriltag.black_square_fraction(QUIET)
+    lo, hi = round(start * 40), round(end * 40)
+    assert (lo, hi) == (4, 36)
+    assert np.all(image[:lo] == 255) and np.all(image[:, hi:] == 255)
+    assert np.all(image[lo:lo + 4, lo:hi] == 0) and np.all(image[lo:hi, lo:lo + 4] == 0)  # black border
+    assert apriltag.texture_side_m(SIZE_M, QUIET) == pytest.approx(SIZE_M * 10 / 8)
+
+
+def test_corners_follow_the_documented_order_and_axes():
+    flat = apriltag.tag_corners_world((0, 0, 0), 2.0)
+    assert np.allclose(flat, [[-1, 1, 0], [1, 1, 0], [1, -1, 0], [-1, -1, 0]])  # TL TR BR BL; image down = -y
+    wall = apriltag.tag_corners_world((0, 0, 1), 2.0, normal=(0, -1, 0))  # facing -y: top edge up
+    assert np.allclose(wall, [[-1, 0, 2], [1, 0, 2], [1, 0, 0], [-1, 0, 0]])
+    turned = apriltag.tag_corners_world((0, 0, 0), 2.0, yaw_rad=math.pi / 2)
+    assert np.allclose(turned[0], [-1, -1, 0])
+
+
+def test_detect_finds_the_tag_and_its_corners_to_a_fraction_of_a_pixel(scene):
+    poses, images = scene
+    K = _intrinsics()
+    errors = []
+    for pose, image in zip(poses, images):
+        found = apriltag.detect(image)
+        assert list(found) == [TAG_ID]
+        errors.append(np.linalg.norm(found[TAG_ID] - true_corners_px(pose, K), axis=1))
+    errors = np.concatenate(errors)
+    print(f"corner error: mean {errors.mean():.3f} px, max {errors.max():.3f} px")
+    assert errors.max() < 0.3
+    assert apriltag.detect(images[0], tag_id=TAG_ID + 1) == {}
+
+
+def test_calibrate_with_exact_poses_recovers_unit_scale(scene):
+    poses, images = scene
+    result = apriltag.calibrate(images, _intrinsics(), poses, TAG_ID, SIZE_M)
+    error = abs(result.scale_error_pct(1.0))
+    print(f"exact poses: scale {result.scale:.5f}, error {error:.3f} %, reprojection {result.reprojection_px:.3f} px")
+    assert result.views == len(images)
+    assert error < 0.25
+    assert result.reprojection_px < 0.3
+    assert result.to_dict()["family"] == "36h11"
+
+
+def _model_poses(poses, s: float, rng: np.random.Generator | None = None, centre_noise_m: float = 0.0):
+    """An SfM model of the scene in arbitrary units: centres times s, rotations unchanged."""
+    out = []
+    for pose in poses:
+        model = pose.copy()
+        noise = rng.normal(0.0, centre_noise_m, 3) if rng is not None else 0.0
+        model[:3, 3] = (pose[:3, 3] + noise) * s
+        out.append(model)
+    return out
+
+
+def test_scale_from_corners_is_known_over_reconstructed_size():
+    square = apriltag.tag_corners_world((1.0, 2.0, 0.5), 0.25, yaw_rad=0.3, normal=(1.0, 1.0, 1.0))
+    assert apriltag.scale_from_corners(square, 0.1) == pytest.approx(0.4, rel=1e-12)
+    stretched = square.copy()
+    stretched[1] += 0.01 * (square[1] - square[0])  # one corner off by 1 %: 2 edges and 1 diagonal affected
+    assert apriltag.scale_from_corners(stretched, 0.1) == pytest.approx(0.4, rel=1e-3)  # a plain mean: 0.25 % off
+
+
+def test_calibrate_in_arbitrary_model_units_returns_the_inverse_scale(scene, tmp_path):
+    poses, images = scene
+    s = 0.37
+    paths = []
+    for k, image in enumerate(images):  # as files, the way a pipeline passes photographs
+        paths.append(tmp_path / f"view_{k}.png")
+        cv2.imwrite(str(paths[-1]), image)
+    result = apriltag.calibrate(paths, _intrinsics(), _model_poses(poses, s), TAG_ID, SIZE_M)
+    error = abs(result.scale_error_pct(1.0 / s))
+    print(f"model units s={s}: scale {result.scale:.4f} (1/s = {1 / s:.4f}), error {error:.3f} %")
+    assert error < 1.0
+    scaled_corners = np.array(result.corners_model) * result.scale
+    assert np.mean(apriltag.side_estimates(scaled_corners)) == pytest.approx(SIZE_M, rel=0.01)
+    assert np.allclose(result.edge_lengths_m, SIZE_M, rtol=0.02)
+
+
+def test_calibrate_tolerates_millimetre_pose_noise(scene):
+    poses, images = scene
+    s = 0.37
+    rng = np.random.default_rng(11)
+    noisy = _model_poses(poses, s, rng, centre_noise_m=0.001)
+    result = apriltag.calibrate(images, _intrinsics(), noisy, TAG_ID, SIZE_M)
+    error = abs(result.scale_error_pct(1.0 / s))
+    print(f"1 mm centre noise: error {error:.3f} %, reprojection {result.reprojection_px:.3f} px")
+    assert error < 1.0
+
+
+def test_too_few_views_raise_a_user_error(scene):
+    poses, images = scene
+    blank = np.full((HEIGHT, WIDTH), 128, np.uint8)
+    with pytest.raises(UserError, match=r"found in 1 of 3 images; at least 2 views"):
+        apriltag.calibrate([images[0], blank, blank], _intrinsics(), poses[:3], TAG_ID, SIZE_M)
+    with pytest.raises(ValueError, match="at least 2 views"):
+        apriltag.triangulate([(poses[0], true_corners_px(poses[0], _intrinsics()))], _intrinsics())

@@ -1,0 +1,124 @@
+"""The sfm-mvs mode end to end: real Cycles renders, real pycolmap SfM, the CPU dense backend and
+pycolmap's fusion, on a small textured scene; failure as a result; the CUDA choice."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from rebar_synth.core import align, dense, ply
+from rebar_synth.core.ground_truth import BarDistance
+from rebar_synth.core.spec import bar_models
+
+SMALL = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
+         "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--mode", "sfm-mvs", "--views", "12",
+         "--sampler", "walk", "--resolution", "320x240", "--preset", "draft"]
+
+
+@pytest.fixture(scope="module")
+def sfm_sample(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sfm") / "sample"
+    result = run_cli("sample", *SMALL, "--apriltag-mm", "60", "--out", str(out), timeout=900)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def metrics(sfm_sample) -> dict:
+    return json.loads((sfm_sample / "metrics.json").read_text())
+
+
+def test_sfm_registers_the_small_scene_and_its_cameras_align_within_2_mm(metrics):
+    sfm = metrics["photogrammetry"]["sfm"]
+    assert sfm["registration_ratio"] >= 0.9, sfm
+    assert sfm["matcher"] == "sequential"  # a walk: neighbours in time are neighbours in space
+    assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 2.0, metrics["photogrammetry"]["alignment"]
+
+
+def test_dense_points_lie_on_the_true_surfaces(sfm_sample, metrics):
+    quality = metrics["quality"]
+    assert quality["precision"] >= 0.8, quality  # share of points within 2 mm of a true surface
+    assert quality["completeness"] > 0.2, quality
+    spec = json.loads((sfm_sample / "spec.json").read_text())
+    points = ply.read(sfm_sample / "points.ply")
+    xyz = np.stack([points["x"], points["y"], points["z"]], axis=1).astype(float)
+    _, to_bars = BarDistance(bar_models(spec)).query(xyz, exact_within=0.05)
+    on_bars = points["instance"] > 0
+    assert on_bars.sum() > 500  # the bars themselves were reconstructed, not only the ground
+    assert np.median(to_bars[on_bars]) < 1.5e-3
+
+
+def test_labels_on_the_dense_cloud_agree_with_the_papers_nearest_neighbour_labels(metrics):
+    assert metrics["label_agreement_nearest_neighbour"] >= 0.98
+    assert metrics["labels"]["rebar_points"] > 0
+
+
+def test_apriltag_calibration_recovers_the_true_scale_within_1_percent(metrics):
+    tag = metrics["photogrammetry"]["apriltag"]
+    assert tag["views"] >= 2
+    assert abs(tag["scale_error"]) <= 0.01, tag
+
+
+def test_the_sample_keeps_the_aligned_sparse_model_and_per_stage_times(sfm_sample, metrics):
+    import pycolmap
+
+    model = pycolmap.Reconstruction(sfm_sample / "sparse")
+    assert model.num_reg_images() == metrics["photogrammetry"]["sfm"]["registered"]
+    true = {f["image"].split("/")[-1]: np.array(f["camera_to_world_opencv"])[:3, 3]
+            for f in json.loads((sfm_sample / "cameras.json").read_text())["frames"]}
+    errors = [np.linalg.norm(c - true[name]) for name, c in align.camera_centres(model).items()]
+    assert np.sqrt(np.mean(np.square(errors))) <= 2e-3  # the stored model is already in the true frame
+    assert {"features", "matching", "mapping", "alignment", "dense", "fusion"} <= set(
+        metrics["photogrammetry"]["seconds"])
+    assert not (sfm_sample / ".photogrammetry").exists()
+
+
+def test_pose_source_apriltag_places_the_model_without_the_true_cameras(tmp_path):
+    out = tmp_path / "tag"
+    result = run_cli("sample", *SMALL, "--pose-source", "apriltag", "--out", str(out), timeout=900)
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert abs(metrics["photogrammetry"]["apriltag"]["scale_error"]) <= 0.01
+    assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 10.0  # measured, not used
+    assert metrics["quality"]["precision"] >= 0.5
+
+
+def test_a_capture_sfm_cannot_register_fails_with_its_reason_and_no_labelled_file(tmp_path):
+    out = tmp_path / "bare"
+    result = run_cli("sample", "--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--ground", "none",
+                     "--level-of-detail", "plain", "--mode", "sfm-mvs", "--views", "3", "--resolution", "160x120",
+                     "--out", str(out), timeout=600)
+    assert result.returncode == 3, result.stderr  # cli.EXIT_RECONSTRUCTION_FAILED
+    assert "Traceback" not in result.stderr and result.stderr.strip().splitlines()[-1].startswith("failed: ")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "failed" and "SfM" in metrics["reason"]
+    assert not (out / "points.ply").exists() and (out / "images").is_dir()
+
+
+def test_the_cuda_dense_backend_is_chosen_where_pycolmap_has_cuda():
+    import pycolmap
+
+    if not pycolmap.has_cuda:
+        assert dense.choose_backend() == "cpu"
+        pytest.skip("this pycolmap is built without CUDA (the pycolmap-cuda12 package has it): "
+                    "the CPU backend was chosen; PatchMatch stereo cannot run here")
+    assert dense.choose_backend() == "cuda"
+
+
+def test_icp_recovers_a_small_rigid_offset_of_the_true_surface():
+    from rebar_synth.core import layouts
+    from rebar_synth.core.ground_truth import sample_surface
+
+    bars = bar_models(layouts.make_spec("slab", seed=2))
+    surface = sample_surface(bars, density_per_m2=2e5, rng=np.random.default_rng(0)).points
+    angle = np.radians(0.1)
+    rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    moved = surface[::3] @ rotation.T + np.array([0.0015, -0.001, 0.0008])
+    rigid, report = align.icp_refine(moved, surface, max_distance_m=0.005)
+    back = align.transform_points(rigid, moved)
+    assert np.median(np.linalg.norm(back - surface[::3], axis=1)) < 2e-4
+    assert report["mean_shift_mm"] > 1.0
