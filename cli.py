@@ -73,6 +73,27 @@ def build_parser() -> argparse.ArgumentParser:
     data.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
     _capture_arguments(data)
 
+    sweep = commands.add_parser("sweep", help="where sfm-mvs fails: one factor at a time, several seeds, CSV + chart",
+                                description="Runs sample --mode sfm-mvs for every value of one factor and "
+                                            "several seeds (finished runs are reused), then writes "
+                                            "DIR/sweep_<factor>.csv and DIR/sweep_<factor>.png.")
+    from .sweep import FACTORS
+
+    sweep.add_argument("--factor", required=True, choices=tuple(FACTORS))
+    sweep.add_argument("--values", help="comma-separated values (default per factor: "
+                                        + "; ".join(f"{k} {v[1]}" for k, v in FACTORS.items()) + ")")
+    sweep.add_argument("--seeds", type=int, default=3, help="seeds per value (default 3)")
+    sweep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    sweep.add_argument("--out", type=Path, required=True)
+    sweep.add_argument("--layout", choices=layouts.LAYOUTS, default="slab")
+    sweep.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    sweep.add_argument("--ground", choices=GROUND_TYPES)
+    sweep.add_argument("--lighting", choices=LIGHTING_TYPES)
+    sweep.add_argument("--level-of-detail", choices=LOD_LEVELS)
+    sweep.add_argument("--hdri-dir", type=Path)
+    _capture_arguments(sweep)
+    sweep.set_defaults(mode="sfm-mvs")  # where photogrammetry fails; the other modes can be swept too
+
     val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
     val.add_argument("file", type=Path)
     val.add_argument("--all", action="store_true", help="list every problem, one per line")
@@ -80,8 +101,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
     bench.add_argument("--out", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample"), default="all",
-                       help="build: scene build per level of detail; sample: sample stages per mode and preset")
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep"), default="all",
+                       help="build: scene build per level of detail; sample: sample stages per mode and preset; "
+                            "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails")
     return parser
 
 
@@ -251,23 +273,49 @@ def cmd_dataset(args) -> int:
     hdri_files(args.hdri_dir)
     for name, value in _parse_params(args.param).items():
         layouts.resolve_params(args.layout, args.seed, {name: value})
-    forwarded = ["--layout", args.layout, "--mode", args.mode, "--views", str(args.views), "--resolution",
-                 args.resolution, "--preset", args.preset, "--sampler", args.sampler, "--image-format",
-                 args.image_format]
-    forwarded += [arg for p in args.param for arg in ("--param", p)]
-    for flag, value in (("--distance", args.distance), ("--level-of-detail", args.level_of_detail),
-                        ("--ground", args.ground), ("--lighting", args.lighting),
-                        ("--hdri-dir", str(args.hdri_dir.resolve()) if args.hdri_dir else None)):
-        if value is not None:
-            forwarded += [flag, value]
-    if args.images is not None:
-        forwarded.append("--images" if args.images else "--no-images")
-    document = run_dataset(args.out, args.count, args.seed, forwarded, workers=args.workers, split=args.split,
+    document = run_dataset(args.out, args.count, args.seed, _forwarded_sample_arguments(args), workers=args.workers, split=args.split,
                            progress_file=args.progress_file)
     ok = sum(s["status"] == "ok" for s in document["samples"])
     print(f"wrote {args.out}: {ok} of {args.count} samples ({len(document['splits']['train'])} train, "
           f"{len(document['splits']['val'])} val)" + (f", {args.count - ok} failed" if ok < args.count else ""))
     return 0 if ok == args.count else 1
+
+
+def _forwarded_sample_arguments(args) -> list[str]:
+    """The ``sample`` arguments of a dataset or sweep, for its worker processes."""
+    forwarded = ["--layout", args.layout, "--mode", args.mode, "--views", str(args.views), "--resolution",
+                 args.resolution, "--preset", args.preset, "--sampler", args.sampler, "--image-format",
+                 args.image_format, "--pose-source", args.pose_source, "--matcher", args.matcher, "--mapper",
+                 args.mapper, "--min-registered", str(args.min_registered), "--dense-backend", args.dense_backend]
+    forwarded += [arg for p in args.param for arg in ("--param", p)]
+    for flag, value in (("--distance", args.distance), ("--level-of-detail", args.level_of_detail),
+                        ("--ground", args.ground), ("--lighting", args.lighting),
+                        ("--apriltag-mm", None if args.apriltag_mm is None else str(args.apriltag_mm)),
+                        ("--hdri-dir", str(args.hdri_dir.resolve()) if args.hdri_dir else None)):
+        if value is not None:
+            forwarded += [flag, value]
+    if args.images is not None:
+        forwarded.append("--images" if args.images else "--no-images")
+    if args.icp:
+        forwarded.append("--icp")
+    return forwarded
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import FACTORS, run_sweep, summary
+
+    sample_options(args)
+    hdri_files(args.hdri_dir)
+    values = [v.strip() for v in (args.values or FACTORS[args.factor][1]).split(",") if v.strip()]
+    if not values:
+        raise UserError(f"{args.values!r} holds no values; allowed: comma-separated values", field="--values")
+    rows = run_sweep(args.out, args.factor, values, args.seeds, args.seed, _forwarded_sample_arguments(args))
+    for line in summary(values, rows):
+        accuracy = "-" if line["accuracy_median_mm"] is None else f"{line['accuracy_median_mm']:.2f} mm"
+        print(f"{args.factor} {line['value']}: {line['success_rate']:.0%} of {line['runs']} ok, median accuracy "
+              f"{accuracy}" + (f"; failures: {'; '.join(line['reasons'])}" if line["reasons"] else ""))
+    print(f"wrote {args.out / f'sweep_{args.factor}.csv'} and {args.out / f'sweep_{args.factor}.png'}")
+    return 0
 
 
 def cmd_validate(args) -> int:
@@ -289,7 +337,7 @@ def cmd_validate(args) -> int:
 def cmd_bench(args) -> int:
     from .core import bench
 
-    suites = ("build", "sample") if args.suite == "all" else (args.suite,)
+    suites = bench.SUITES if args.suite == "all" else (args.suite,)
     bench.run(args.out, repeats=args.repeats, command=" ".join(["python -m rebar_synth"] + sys.argv[1:]),
               suites=suites)
     print(f"wrote {args.out}")
@@ -304,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         signal.signal(signal.SIGTERM, _interrupt)  # a terminated worker cleans up like Ctrl-C
-        commands = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "validate": cmd_validate,
+        commands = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "validate": cmd_validate, "sweep": cmd_sweep,
                     "bench": cmd_bench}
         return commands[args.command](args)
     except UserError as exc:

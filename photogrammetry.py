@@ -73,19 +73,19 @@ def _reconstruct(image_dir, names, intrinsics, poses, sampler, options, workdir,
     details: dict = {"pose_source": options.pose_source, "seconds": {}}
     seconds = details["seconds"]
     tell = progress or (lambda what: None)
-    true_centres = {name: pose[:3, 3] for name, pose in zip(names, poses)}
+    true_poses = dict(zip(names, poses))
     sfm_options = sfm.SfmOptions(options.sfm.matcher, options.sfm.mapper, options.sfm.max_features, seed)
     tell("structure from motion")
     if options.pose_source == "known":
         result = sfm.triangulate_known(image_dir, names, intrinsics, poses, workdir / "sfm", sfm_options)
     else:
         result = sfm.run_sfm(image_dir, names, intrinsics, workdir / "sfm", sampler, sfm_options,
-                             centres=np.array([true_centres[name] for name in names]))
+                             centres=np.array([true_poses[name][:3, 3] for name in names]))
     details["sfm"] = result.to_dict()
     seconds.update(result.seconds)
     _check_registration(result, options, details)
     start = time.perf_counter()
-    matrix = _pose_source_alignment(result.reconstruction, options, true_centres, image_dir, intrinsics, marker,
+    matrix = _pose_source_alignment(result.reconstruction, options, true_poses, image_dir, intrinsics, marker,
                                     details)
     align.apply(result.reconstruction, matrix)
     seconds["alignment"] = round(time.perf_counter() - start, 3)
@@ -118,10 +118,10 @@ def _check_registration(result: sfm.SfmResult, options: PhotogrammetryOptions, d
             f"fewer than --min-registered {options.min_registered:g}", details)
 
 
-def _pose_source_alignment(reconstruction, options, true_centres, image_dir, intrinsics, marker, details):
+def _pose_source_alignment(reconstruction, options, true_poses, image_dir, intrinsics, marker, details):
     if options.pose_source == "known":
         return np.hstack([np.eye(3), np.zeros((3, 1))])
-    truth = align.align_to_centres(reconstruction, true_centres)
+    truth = align.align_to_cameras(reconstruction, true_poses)
     tag = _apriltag_alignment(reconstruction, image_dir, intrinsics, marker, truth, details) if marker else None
     if options.pose_source == "apriltag":
         if tag is None:
@@ -129,10 +129,10 @@ def _pose_source_alignment(reconstruction, options, true_centres, image_dir, int
             raise ReconstructionFailed(f"--pose-source apriltag: {reason}", details)
         matrix = tag
     elif truth is None:
-        raise ReconstructionFailed("no similarity takes the SfM camera centres onto the true ones", details)
+        raise ReconstructionFailed("no similarity takes the SfM cameras onto the true ones", details)
     else:
         matrix = truth.matrix
-    measured = align.measured_alignment(matrix, reconstruction, true_centres)
+    measured = align.measured_alignment(matrix, reconstruction, true_poses)
     details["alignment"] = measured.to_dict()
     if measured.rmse_mm > options.max_camera_rmse_mm:
         raise ReconstructionFailed(
@@ -156,7 +156,7 @@ def _apriltag_alignment(reconstruction, image_dir, intrinsics, marker, truth, de
     true_corners = apriltag.tag_corners_world(np.array(marker["center_m"]), marker["size_m"],
                                               np.radians(marker["yaw_deg"]))
     # The tag gives the scale; its four corners also place and orient the model, as a site's tag does.
-    rigid = align.rigid_fit(calibration.scale * calibration.corners_model, true_corners)
+    rigid = align.rigid_fit(calibration.scale * np.asarray(calibration.corners_model), true_corners)
     details["apriltag"] = calibration.to_dict()
     if truth is not None:
         details["apriltag"]["scale_error"] = round(calibration.scale / truth.scale - 1.0, 6)

@@ -41,6 +41,7 @@ EXTENSION_DIR = Path(__file__).resolve().parent
 MODES = ("mesh", "depth", "sfm-mvs")
 DISTANCE_BY_LAYOUT = {"column": (0.3, 0.5)}  # the inspection paper; everything else: the synthetic-data paper's 0.7 m
 DEFAULT_DISTANCE = (0.6, 0.8)
+GRAIN_RATIO = 4.2 / 7.0  # the drawn grain in pixels at the default GSD over the grain wanted at the far distance
 DEFAULT_APRILTAG_MM = 80.0
 APRILTAG_GAP_M = 0.02  # between the bars' bounds and the tag card
 APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
@@ -124,17 +125,21 @@ def prepare_spec(spec: dict, options: SampleOptions) -> dict:
                        "resolution": list(options.resolution), "preset": options.preset,
                        "intrinsics": intrinsics.to_dict(), "mode": options.mode}
     spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
-    _ground_texture_for_capture(spec)
+    _ground_texture_for_capture(spec, settings, intrinsics)
     _place_apriltag(spec, options)
     return spec
 
 
-def _ground_texture_for_capture(spec: dict) -> None:
-    """The ground's texture grain follows the capture's GSD: the drawn scale is meant for the default
-    GSD, and a grain under a pixel is no texture to SfM but aliasing that changes from view to view."""
+def _ground_texture_for_capture(spec: dict, settings: cam.CaptureSettings, intrinsics: cam.Intrinsics) -> None:
+    """The ground's grain follows the capture: the drawn scale (a grain of about 4 px at the default
+    GSD) is rescaled to a grain of about 7 px at the farthest camera distance.  A grain near one
+    pixel is no texture to SfM but aliasing and render noise that change from view to view
+    (measured, 12 walk views at 320x240: 12 of 12 images registered at 7 px, 2 and 10 in two
+    models at 4 px, 2 of 12 at 2.5 px)."""
     ground = spec["ground"]
     if ground["type"] != "none" and ground.get("texture_follows_capture", True):
-        ground["texture_scale"] = round(ground["texture_scale"] * DEFAULT_GSD_MM / spec["geometry"]["target_gsd_mm"], 6)
+        far_gsd_mm = settings.distance_m[1] / intrinsics.fx * 1000
+        ground["texture_scale"] = round(ground["texture_scale"] * DEFAULT_GSD_MM / far_gsd_mm * GRAIN_RATIO, 6)
         ground["texture_follows_capture"] = False  # applied: the written spec replays as it is
 
 
@@ -143,11 +148,12 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
     wanted = options.apriltag_mm or (DEFAULT_APRILTAG_MM if options.photogrammetry.pose_source == "apriltag" else None)
     if wanted is None or any(m["type"] == "apriltag" for m in spec["markers"]):
         return
-    from .core.apriltag import texture_side_m
+    from .core.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
 
     size = wanted / 1000
     low, high = cam.bar_bounds(bar_models(spec))
-    centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - texture_side_m(size) / 2, APRILTAG_LIFT_M]
+    centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - texture_side_m(size, CARD_QUIET_ZONE_CELLS) / 2,
+              APRILTAG_LIFT_M]
     spec["markers"].append({"type": "apriltag", "family": "36h11", "id": 0, "size_m": size,
                             "center_m": [round(v, 6) for v in centre], "yaw_deg": 0.0})
 

@@ -61,7 +61,7 @@ class RebarSynthSettings(bpy.types.PropertyGroup):
     resolution_x: IntProperty(name="Width", min=16, max=8192, default=640, subtype="PIXEL")
     resolution_y: IntProperty(name="Height", min=16, max=8192, default=480, subtype="PIXEL")
     preset: EnumProperty(name="Render Preset", items=[
-        ("draft", "Draft", "8 samples, no denoiser"), ("standard", "Standard", "16 samples, denoised"),
+        ("draft", "Draft", "8 samples, fast denoiser"), ("standard", "Standard", "16 samples, denoised"),
         ("final", "Final", "64 samples, denoised, 8 bounces")])
     render_dir: StringProperty(name="Render Folder", subtype="DIR_PATH", default="//renders/")
     capture_status: StringProperty(name="Capture Status", default="")
@@ -69,7 +69,12 @@ class RebarSynthSettings(bpy.types.PropertyGroup):
     # Dataset
     mode: EnumProperty(name="Mode", items=[
         ("depth", "Depth", "What the cameras see, with an MVS-like error model"),
-        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)")])
+        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)"),
+        ("sfm-mvs", "SfM + MVS", "Photogrammetry on the renders: COLMAP SfM, dense stereo, fusion")])
+    pose_source: EnumProperty(name="Pose Source", items=[
+        ("gt-align", "Camera Centres", "Align the SfM model to the true camera centres"),
+        ("apriltag", "AprilTag", "Scale and place the model by an AprilTag beside the bars"),
+        ("known", "Exact Poses", "Skip pose estimation: triangulate with the exact poses")])
     count: IntProperty(name="Samples", min=1, max=100000, default=10)
     workers: IntProperty(name="Workers", min=1, max=64, default=1, description="Parallel Blender processes")
     dataset_dir: StringProperty(name="Output Folder", subtype="DIR_PATH", default="//dataset/")

@@ -63,6 +63,11 @@ _UNIT_CORNERS = np.array([[-0.5, 0.5], [0.5, 0.5], [0.5, -0.5], [-0.5, -0.5]])
 
 # --- texture and placement (what a renderer reproduces) -------------------------------------
 
+# The white margin of the cards placed in scenes: a one-cell margin let a textured ground break into
+# the tag's outline at 320x240 and the detector found no candidate.
+CARD_QUIET_ZONE_CELLS = 2
+
+
 def tag_image(tag_id: int, pixels_per_cell: int = 16, quiet_zone_cells: int = 1) -> np.ndarray:
     """uint8 grayscale texture: marker ``tag_id`` plus a white quiet zone (layout: module doc).
 

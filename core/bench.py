@@ -85,40 +85,61 @@ def run_sample_suite() -> list[dict]:
     return rows
 
 
-def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=("build", "sample")) -> None:
+SUITES = ("build", "sample", "sfm", "sweep")
+
+
+def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=SUITES) -> None:
+    """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     phone_gsd_mm = gsd_m(0.7, PHONE_FOCAL_PX_AT_1024) * 1000
-    rows = []
+    sections = _kept_sections(out)
+    blender = None
     if "build" in suites:
         jobs = [(name, layout, params, level, gsd) for name, (layout, params) in SCENES.items() for level, gsd in LEVELS]
+        rows = []
         for name, layout, params, level, gsd in tqdm(jobs, desc="bench", unit="config", disable=None):
             gsd_mm = phone_gsd_mm if gsd == "phone" else gsd
             result = _measure({"layout": layout, "params": params, "level": level, "gsd_mm": gsd_mm,
                                "repeats": repeats})
             rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)
-    samples = run_sample_suite() if "sample" in suites else []
-    versions = [rows[0]["blender"]] if rows else [r["metrics"]["software"].get("blender") for r in samples]
-    blender = next((v for v in versions if v), "?")  # mesh samples run no Blender
-    build = build_report(rows, phone_gsd_mm) if rows else _kept_section(out, "## Scene build", "## Samples")
-    if not rows and build:
-        build = "\n(The scene-build section is kept from the last full `bench` run.)\n" + build
-    out.write_text(header(command, blender) + build + sample_report(samples), encoding="utf-8")
+        sections["build"] = build_report(rows, phone_gsd_mm)
+        blender = rows[0]["blender"]
+    if "sample" in suites:
+        samples = run_sample_suite()
+        sections["sample"] = sample_report(samples)
+        blender = blender or next((r["metrics"]["software"].get("blender") for r in samples
+                                   if r["metrics"]["software"].get("blender")), None)
+    if "sfm" in suites:
+        from .bench_photogrammetry import run_sfm_suite, sfm_report
+
+        runs = run_sfm_suite()
+        sections["sfm"] = sfm_report(runs)
+        blender = blender or runs[0]["metrics"]["software"].get("blender")
+    if "sweep" in suites:
+        from .bench_photogrammetry import run_sweep_suite
+
+        sections["sweep"] = run_sweep_suite(out.parent / "benchmarks")
+    body = "".join(f"\n<!-- section:{name} -->{sections[name]}<!-- /section:{name} -->\n"
+                   for name in SUITES if name in sections)
+    out.write_text(header(command, blender or "?", [n for n in SUITES if n in suites]) + body, encoding="utf-8")
 
 
-def _kept_section(out: Path, start: str, end: str) -> str:
-    """The build section of an earlier report, kept when only the sample suite reruns."""
+def _kept_sections(out: Path) -> dict[str, str]:
+    """Each suite's section of an earlier report, between its markers."""
     if not out.is_file():
-        return ""
+        return {}
     text = out.read_text(encoding="utf-8")
-    if start not in text:
-        return ""
-    section = text[text.index(start):]
-    section = section[:section.index(end)] if end in section else section
-    return "\n" + section.rstrip("\n") + "\n"
+    kept = {}
+    for name in SUITES:
+        begin, end = f"<!-- section:{name} -->", f"<!-- /section:{name} -->"
+        if begin in text and end in text:
+            kept[name] = text[text.index(begin) + len(begin):text.index(end)]
+    return kept
 
 
-def header(command: str, blender: str) -> str:
+def header(command: str, blender: str, suites: list[str]) -> str:
     return "\n".join(["# Benchmarks", "", f"- Date: {datetime.date.today().isoformat()}", f"- Machine: {machine()}",
-                      f"- Blender: bpy {blender}", f"- Command: `{command}`", ""])
+                      f"- Blender: bpy {blender}", f"- Command: `{command}` (suites rerun: {', '.join(suites)};",
+                      "  each section below names what it measured; sections of suites not rerun are kept)", ""])
 
 
 def build_report(rows: list[dict], phone_gsd_mm: float) -> str:

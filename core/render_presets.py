@@ -12,12 +12,16 @@ class RenderPreset:
     samples: int
     denoise: bool
     max_bounces: int
+    denoise_quality: str = "HIGH"  # OpenImageDenoise: HIGH, BALANCED or FAST (FAST also prefilters fast)
 
 
 PRESETS = {
-    # draft skips the denoiser, which costs more than the path tracing at low sample counts
-    # (shared/reference/blender.md); 8 samples kept SfM's camera error at 0.5 mm there.
-    "draft": RenderPreset(8, False, 2),
+    # draft denoises at OpenImageDenoise's FAST quality: the default quality costs more than the path
+    # tracing at low sample counts (shared/reference/blender.md), FAST costs little, and Monte-Carlo
+    # noise is what breaks SfM at low resolution.  Measured on 12 walk views at 320x240 (2 cores):
+    # 8 samples without the denoiser 17 s, 350 sparse points, cameras 5.6 mm RMS from the truth;
+    # with FAST 25 s, 3114 points, 0.14 mm; 16 samples with FAST 41 s, 3383 points, 0.14 mm.
+    "draft": RenderPreset(8, True, 2, "FAST"),
     "standard": RenderPreset(16, True, 4),
     "final": RenderPreset(64, True, 8),
 }

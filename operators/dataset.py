@@ -26,7 +26,8 @@ def dataset_command(settings, progress_file: Path) -> list[str]:
             "--seed", str(settings.seed), "--mode", settings.mode, "--views", str(settings.views),
             "--resolution", f"{settings.resolution_x}x{settings.resolution_y}", "--preset", settings.preset,
             "--sampler", settings.sampler, "--distance", f"{settings.distance_near_m}-{settings.distance_far_m}",
-            "--workers", str(settings.workers), "--out", str(out), "--progress-file", str(progress_file)]
+            "--pose-source", settings.pose_source, "--workers", str(settings.workers), "--out", str(out),
+            "--progress-file", str(progress_file)]
 
 
 class REBAR_OT_generate_dataset(bpy.types.Operator):

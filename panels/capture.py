@@ -41,6 +41,8 @@ class VIEW3D_PT_rebar_synth_dataset(bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         layout.prop(settings, "mode")
+        if settings.mode == "sfm-mvs":
+            layout.prop(settings, "pose_source")
         layout.prop(settings, "count")
         layout.prop(settings, "workers")
         layout.prop(settings, "dataset_dir")

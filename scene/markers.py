@@ -16,7 +16,7 @@ import numpy as np
 
 from ..core import apriltag
 
-PIXELS_PER_CELL = 32  # 320 px texture: sharper than any capture here resolves a 10 cm tag
+PIXELS_PER_CELL = 32  # sharper than any capture here resolves a 10 cm tag
 
 
 def add_markers(markers: list[dict], collection) -> list[bpy.types.Object]:
@@ -24,7 +24,7 @@ def add_markers(markers: list[dict], collection) -> list[bpy.types.Object]:
 
 
 def _apriltag_card(marker: dict, collection) -> bpy.types.Object:
-    side = apriltag.texture_side_m(marker["size_m"])
+    side = apriltag.texture_side_m(marker["size_m"], apriltag.CARD_QUIET_ZONE_CELLS)
     half = side / 2
     name = f"AprilTag 36h11 {marker['id']}"
     mesh = bpy.data.meshes.new(name)
@@ -44,7 +44,7 @@ def _apriltag_card(marker: dict, collection) -> bpy.types.Object:
 
 
 def _tag_material(tag_id: int) -> bpy.types.Material:
-    name = f"RebarSynth AprilTag 36h11 {tag_id} v1"
+    name = f"RebarSynth AprilTag 36h11 {tag_id} v2"
     material = bpy.data.materials.get(name)
     if material is not None:
         return material
@@ -64,7 +64,7 @@ def _tag_material(tag_id: int) -> bpy.types.Material:
 
 
 def _tag_image(tag_id: int) -> bpy.types.Image:
-    gray = apriltag.tag_image(tag_id, pixels_per_cell=PIXELS_PER_CELL)
+    gray = apriltag.tag_image(tag_id, pixels_per_cell=PIXELS_PER_CELL, quiet_zone_cells=apriltag.CARD_QUIET_ZONE_CELLS)
     height, width = gray.shape
     image = bpy.data.images.new(f"RebarSynth AprilTag 36h11 {tag_id}", width, height)
     image.colorspace_settings.name = "sRGB"

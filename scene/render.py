@@ -59,6 +59,10 @@ def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPres
     scene.cycles.samples = chosen.samples
     scene.cycles.use_adaptive_sampling = False
     scene.cycles.use_denoising = chosen.denoise
+    if chosen.denoise:
+        scene.cycles.denoiser = "OPENIMAGEDENOISE"
+        scene.cycles.denoising_quality = chosen.denoise_quality
+        scene.cycles.denoising_prefilter = "FAST" if chosen.denoise_quality == "FAST" else "ACCURATE"
     scene.cycles.max_bounces = chosen.max_bounces
     scene.cycles.seed = seed % 2**31
     scene.view_settings.view_transform = "Standard"
