@@ -180,10 +180,10 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             stages.run("masks", _write_masks, spec, rendered["data"], stage_dir, names, intrinsics)
         truth = stages.run("gt_points", sample_surface, bars, density_per_m2=1 / GT_SPACING_M ** 2,
                            rng=stream(spec["seed"], "reconstruction", 1))
+        capture = _Capture(stage_dir, names, progress)
         try:
             points, colors, n_true = stages.run("reconstruction", RECONSTRUCTORS[options.mode], spec, options,
-                                                bars, intrinsics, poses, rendered, truth,
-                                                capture=_Capture(stage_dir, names, progress, stages))
+                                                bars, intrinsics, poses, rendered, truth, capture=capture)
         except ReconstructionFailed as failure:
             metrics = _failed_metrics(spec, options, stages, rendered, failure)
             (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
@@ -196,7 +196,7 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
         stages.run("write_points", _write_point_files, stage_dir, truth, points, colors, baked)
         metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
         if options.mode == "sfm-mvs":
-            metrics["photogrammetry"] = stages.records.pop("photogrammetry_details")
+            metrics["photogrammetry"] = capture.details
             metrics["quality"] = stages.run("quality", _quality, spec, points, rendered, intrinsics, poses,
                                             distance)
         (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
@@ -287,11 +287,12 @@ def _write_masks(spec, data, stage_dir, names, intrinsics):
 
 @dataclass
 class _Capture:
-    """What a reconstructor may need besides the scene: where the sample is written, and reporting."""
+    """What a reconstructor may need besides the scene: where the sample is written, progress, and a
+    place for what it measured."""
     stage_dir: Path
     names: list
     progress: Callable[[str], None] | None
-    stages: _Stages
+    details: dict = field(default_factory=dict)
 
 
 def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
@@ -349,7 +350,7 @@ def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, tru
         spec["capture"]["sampler"], options.photogrammetry, capture.stage_dir / ".photogrammetry",
         marker=markers[0] if markers else None, true_surface=truth.points,
         progress=capture.progress, seed=spec["seed"])
-    capture.stages.records["photogrammetry_details"] = result.details
+    capture.details.update(result.details)
     return result.points, result.colors, 0
 
 
@@ -387,7 +388,6 @@ def software_versions() -> dict:
 
 
 def _failed_metrics(spec, options, stages, rendered, failure: ReconstructionFailed) -> dict:
-    stages.records.pop("photogrammetry_details", None)
     return {"status": "failed", "reason": failure.reason, "mode": options.mode, "seed": spec["seed"],
             "layout": spec["layout"]["rule"], "capture": spec["capture"],
             "device": rendered["device"] if rendered else None, "stages": stages.records,

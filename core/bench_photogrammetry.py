@@ -24,7 +24,7 @@ SFM_BASE = ["--layout", "slab", "--param", "bars_x=10", "--param", "bars_y=10", 
 SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
 SWEEP_SCENE = ["--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
                "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--sampler", "walk",
-               "--resolution", "320x240", "--views", "12"]
+               "--distance", "0.5-0.6", "--resolution", "320x240", "--views", "12"]
 SWEEPS = [("views", "4,6,8,12,24"), ("ground", "none,soil,concrete,plywood")]
 SWEEP_SEEDS = 2
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")

@@ -18,6 +18,10 @@ SMALL = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "b
          "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--mode", "sfm-mvs", "--views", "12",
          "--sampler", "walk", "--distance", "0.5-0.6", "--resolution", "320x240", "--preset", "draft"]
 
+# Three views of plain bars without a ground: nothing for SfM to register.
+BARE = ["--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--ground", "none", "--level-of-detail",
+        "plain", "--views", "3", "--resolution", "160x120"]
+
 
 @pytest.fixture(scope="module")
 def sfm_sample(tmp_path_factory) -> Path:
@@ -90,11 +94,19 @@ def test_pose_source_apriltag_places_the_model_without_the_true_cameras(tmp_path
     assert metrics["quality"]["precision"] >= 0.5
 
 
+def test_pose_source_known_triangulates_with_the_exact_poses(tmp_path):
+    out = tmp_path / "known"
+    result = run_cli("sample", *SMALL, "--pose-source", "known", "--out", str(out), timeout=900)
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["photogrammetry"]["sfm"]["mapper"] == "known poses"
+    assert metrics["photogrammetry"]["sfm"]["sparse_points"] > 500
+    assert metrics["quality"]["precision"] >= 0.8, metrics["quality"]
+
+
 def test_a_capture_sfm_cannot_register_fails_with_its_reason_and_no_labelled_file(tmp_path):
     out = tmp_path / "bare"
-    result = run_cli("sample", "--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--ground", "none",
-                     "--level-of-detail", "plain", "--mode", "sfm-mvs", "--views", "3", "--resolution", "160x120",
-                     "--out", str(out), timeout=600)
+    result = run_cli("sample", *BARE, "--mode", "sfm-mvs", "--out", str(out), timeout=600)
     assert result.returncode == 3, result.stderr  # cli.EXIT_RECONSTRUCTION_FAILED
     assert "Traceback" not in result.stderr and result.stderr.strip().splitlines()[-1].startswith("failed: ")
     metrics = json.loads((out / "metrics.json").read_text())
@@ -125,3 +137,36 @@ def test_icp_recovers_a_small_rigid_offset_of_the_true_surface():
     back = align.transform_points(rigid, moved)
     assert np.median(np.linalg.norm(back - surface[::3], axis=1)) < 2e-4
     assert report["mean_shift_mm"] > 1.0
+
+
+
+def test_a_dataset_records_a_failed_reconstruction_and_goes_on(tmp_path):
+    result = run_cli("dataset", *BARE, "--mode", "sfm-mvs", "--count", "1", "--out", str(tmp_path / "ds"),
+                     timeout=600)
+    assert result.returncode == 1, result.stderr  # some samples failed
+    document = json.loads((tmp_path / "ds" / "dataset.json").read_text())
+    entry = document["samples"][0]
+    assert entry["status"] == "failed" and "SfM" in entry["reason"]
+    assert document["splits"] == {"train": [], "val": []}
+    assert not (tmp_path / "ds" / "points" / f"{entry['name']}.bin").exists()
+
+
+def test_sweep_writes_a_row_per_run_and_a_chart_and_reuses_finished_runs(tmp_path):
+    import csv
+
+    args = ["sweep", "--factor", "views", "--values", "2,3", "--seeds", "1", *BARE[:-4], "--resolution", "160x120",
+            "--out", str(tmp_path)]
+    first = run_cli(*args, timeout=600)
+    assert first.returncode == 0, first.stderr
+    with open(tmp_path / "sweep_views.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["value"], r["status"]) for r in rows] == [("2", "failed"), ("3", "failed")]
+    assert all(r["reason"] for r in rows)
+    import cv2
+
+    chart = cv2.imread(str(tmp_path / "sweep_views.png"))
+    assert chart is not None and chart.shape[0] > 100 and chart.std() > 10  # a drawn chart, not a blank
+    stamp = (tmp_path / "runs" / "views-2" / "000000" / "metrics.json").stat().st_mtime_ns
+    again = run_cli(*args, timeout=600)
+    assert again.returncode == 0 and "0% of 1 ok" in again.stdout
+    assert (tmp_path / "runs" / "views-2" / "000000" / "metrics.json").stat().st_mtime_ns == stamp
