@@ -16,7 +16,7 @@ $(STAMP): requirements.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m rebar_synth sample --layout slab --seed 0 --mode depth --views 48 --resolution 480x360 --out out/demo
+	$(PY) -m rebar_synth sample --layout slab --seed 0 --mode sfm-mvs --views 48 --resolution 480x360 --apriltag-mm 80 --out out/demo
 
 test: $(STAMP)
 	$(PY) -m pytest

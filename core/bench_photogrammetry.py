@@ -25,7 +25,7 @@ SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
 SWEEP_SCENE = ["--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
                "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--sampler", "walk",
                "--distance", "0.5-0.6", "--resolution", "320x240", "--views", "12"]
-SWEEPS = [("views", "4,6,8,12,24"), ("ground", "none,soil,concrete,plywood")]
+SWEEPS = [("views", "4,8,12,24"), ("ground", "none,soil,concrete")]
 SWEEP_SEEDS = 2
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
 

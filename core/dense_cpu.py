@@ -56,6 +56,9 @@ from .errors import UserError
 SWEEPS = ("auto", "scene", "fronto", "both")
 
 
+NEAR_PERCENTILE = 0.1  # of the sparse points: bars are a thin tail of them (see depth_range)
+
+
 @dataclass(frozen=True)
 class StereoOptions:
     """Dense stereo settings; the defaults are the measured choices (2 cores, 320 x 240 to 640 x 480)."""
@@ -66,7 +69,10 @@ class StereoOptions:
     max_angle_deg: float = 35.0
     preferred_angle_deg: float = 10.0  # closer views won over wider ones on the renders
     # matching
-    smooth_sigma: float = 1.0  # px of Gaussian blur before matching
+    # px of Gaussian blur before matching.  1.0 suited 8-sample renders without a denoiser; on the
+    # FAST-denoised drafts (16 walk views of the default slab, 640x480) 0.3 took the share of fused
+    # points within 2 mm of the truth from 0.92 to 0.97 and of bar points from 0.48 to 0.54.
+    smooth_sigma: float = 0.3
     norm_window: int = 5  # px, local mean and contrast normalisation
     match_window: int = 3  # px, normalised products summed per neighbour
     keep_best: float = 0.5  # share of the neighbours whose scores are averaged
@@ -233,7 +239,10 @@ def _angle_preference(angle_deg: float, preferred_deg: float) -> float:
 def depth_range(K: np.ndarray, camera_to_world: np.ndarray, points: np.ndarray | None, width: int, height: int,
                 margin: float = 0.2, fallback: tuple[float, float] = (0.1, 10.0),
                 min_points: int = 10) -> tuple[float, float]:
-    """Near and far z-depth to sweep: the 1st and 99th percentile of the points in view, widened.
+    """Near and far z-depth to sweep: the 0.1th and 99th percentile of the points in view, widened.
+
+    The near end reaches far into the tail: bars hold 2 % of a slab's sparse points (the ground gives
+    SfM its features), and a 1st percentile cut them out of the sweep.
 
     Both ends widen by ``margin`` (near / (1 + margin), far * (1 + margin)); with fewer than
     ``min_points`` points in view, ``fallback`` is returned.
@@ -245,7 +254,7 @@ def depth_range(K: np.ndarray, camera_to_world: np.ndarray, points: np.ndarray |
     if inside.sum() < min_points:
         return fallback
     _, z = project(points[inside], K, pose)
-    near, far = np.percentile(z, [1, 99])
+    near, far = np.percentile(z, [NEAR_PERCENTILE, 99])
     return float(near / (1 + margin)), float(far * (1 + margin))
 
 
@@ -288,7 +297,9 @@ def dominant_plane(points: np.ndarray | None, camera_centres: np.ndarray, iterat
     normal = np.linalg.svd(points[inliers] - centre, full_matrices=False)[2][-1]  # least squares on the inliers
     if np.median(camera_centres @ normal) < centre @ normal:
         normal = -normal
-    low, high = np.percentile(points @ normal, [1, 99])
+    # The high end (towards the cameras: the bars over the ground) reaches far into the tail, as in
+    # depth_range: with the 99th percentile the sweep stopped at the ground and no bar was matched.
+    low, high = np.percentile(points @ normal, [1, 100 - NEAR_PERCENTILE])
     widen = 0.1 * (high - low) + 2 * tolerance
     return ScenePlane(normal, (float(low - widen), float(high + widen)), float(inliers.mean()))
 

@@ -14,7 +14,7 @@ import bpy
 
 from .builder import Tree
 
-STEEL = "RebarSynth Steel v2"
+STEEL = "RebarSynth Steel v3"
 GROUNDS = {"concrete": "RebarSynth Ground Concrete v3", "plywood": "RebarSynth Ground Plywood v3",
            "soil": "RebarSynth Ground Soil v3"}
 # Texture detail (octaves) and bump cost render time on the CPU: every octave is another noise
@@ -70,8 +70,16 @@ def steel_material() -> bpy.types.Material:
     color = t.mix(rust_mask_speckled, stained, rust_tone)
     metallic = t.mix(rust_mask_speckled, _object_value(t, "rebar_metallic"), 0.0, "FLOAT")
     roughness = t.mix(rust_mask_speckled, _object_value(t, "rebar_roughness"), 0.95, "FLOAT")
-    # Mill scale: fine bumps give dense stereo something to match on smooth bars.
+    # Mill scale: blotches of darker and lighter scale a few millimetres across, in colour as well as
+    # in bump.  Bump alone left the bars uniform strips at a millimetre per pixel, which dense stereo
+    # cannot place along their length (0.2 % of the bars' visible surface reconstructed within 2 mm).
     mill = t.node("ShaderNodeTexNoise", {"Vector": coords, "Scale": 1.0, "Detail": 2.0})
+    blotches = t.node("ShaderNodeMapRange", {"Value": mill.outputs["Fac"], "From Min": 0.3, "From Max": 0.7,
+                                            "To Min": 0.45, "To Max": 1.35})
+    color = t.mix(1.0, color, t.node("ShaderNodeCombineXYZ", {"X": blotches.outputs["Result"],
+                                                               "Y": blotches.outputs["Result"],
+                                                               "Z": blotches.outputs["Result"]}).outputs[0],
+                  blend_type="MULTIPLY")
     bump = t.node("ShaderNodeBump", {"Height": mill.outputs["Fac"], "Strength": 0.25, "Distance": 0.0005})
     bsdf = t.node("ShaderNodeBsdfPrincipled", {"Base Color": color, "Metallic": metallic,
                                                "Roughness": roughness, "Normal": bump})

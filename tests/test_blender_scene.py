@@ -124,7 +124,7 @@ def test_appearance_and_light_come_from_the_spec(empty_blend):
     spec = layouts.make_spec("slab", 0, SMALL["slab"], ground_type="plywood", lighting_type="hdri")
     result, depsgraph = _build(bpy, spec)
     obj = result.bar_objects[1]
-    assert obj.evaluated_get(depsgraph).data.materials[0].name == "RebarSynth Steel v2"
+    assert obj.evaluated_get(depsgraph).data.materials[0].name == "RebarSynth Steel v3"
     assert list(obj["rebar_base_color"]) == pytest.approx(spec["bars"][0]["appearance"]["base_color"])
     assert result.ground.data.materials[0].name == "RebarSynth Ground Plywood v3"
     world = bpy.context.scene.world

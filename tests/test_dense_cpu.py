@@ -310,7 +310,7 @@ def test_depth_range_from_points_with_margin_and_fallback():
     rng = np.random.default_rng(1)
     points = np.column_stack([rng.uniform(-0.1, 0.1, (2, 500)).T, rng.uniform(0.0, 0.5, 500)])  # z-depths 0.5-1
     near, far = dc.depth_range(K, pose, points, WIDTH, HEIGHT, margin=0.2)
-    assert near == pytest.approx(np.percentile(1 - points[:, 2], 1) / 1.2, rel=1e-6)
+    assert near == pytest.approx(np.percentile(1 - points[:, 2], dc.NEAR_PERCENTILE) / 1.2, rel=1e-6)
     assert far == pytest.approx(np.percentile(1 - points[:, 2], 99) * 1.2, rel=1e-6)
     behind = points * [1, 1, -1] + [0, 0, 2.0]  # all behind the camera
     assert dc.depth_range(K, pose, behind, WIDTH, HEIGHT, fallback=(0.3, 3.0)) == (0.3, 3.0)
@@ -326,6 +326,10 @@ def test_dominant_plane_finds_the_ground_among_bars():
     assert plane is not None and plane.normal @ [0, 0, 1] > 0.999  # towards the cameras
     assert plane.heights[0] < 0 and 0.07 < plane.heights[1] < 0.1
     assert dc.dominant_plane(rng.normal(0, 1, (500, 3)), np.zeros((1, 3)) + 5) is None  # no plane in a blob
+    # As in SfM on a slab: bars hold 2 % of the sparse points; their heights must still be swept.
+    few = np.vstack([ground, bars[:40]])
+    plane = dc.dominant_plane(few, np.array([[0.0, -0.4, 0.5], [0.2, -0.3, 0.6]]))
+    assert plane.heights[1] > 0.065
 
 
 def test_options_name_a_wrong_sweep():
