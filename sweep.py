@@ -94,7 +94,10 @@ def summary(values: list[str], rows: list[dict]) -> list[dict]:
     for value in values:
         mine = [r for r in rows if r["value"] == value]
         ok = [r for r in mine if r["status"] == "ok"]
-        mean = (lambda key: sum(r[key] for r in ok) / len(ok) if ok else None)
+        def mean(key):
+            values = [r[key] for r in ok if r.get(key) is not None]
+            return sum(values) / len(values) if values else None
+
         out.append({"value": value, "runs": len(mine), "success_rate": len(ok) / len(mine) if mine else 0.0,
                     "accuracy_median_mm": mean("accuracy_median_mm"), "completeness": mean("completeness"),
                     "camera_rmse_mm": mean("camera_rmse_mm"),

@@ -22,7 +22,7 @@ from tqdm import tqdm
 SFM_BASE = ["--layout", "slab", "--param", "bars_x=10", "--param", "bars_y=10", "--seed", "0", "--mode", "sfm-mvs",
             "--views", "48", "--resolution", "640x480", "--apriltag-mm", "80"]
 SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
-SWEEP_SCENE = ["--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
+SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
                "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--sampler", "walk",
                "--distance", "0.5-0.6", "--resolution", "320x240", "--views", "12"]
 SWEEPS = [("views", "4,8,12,24"), ("ground", "none,soil,concrete")]
