@@ -113,9 +113,14 @@ def run_sweep_suite(folder: Path) -> str:
         lines += [f"### {factor}", "", f"![{factor}](benchmarks/sweep_{factor}.png)", "",
                   "| value | success | median accuracy mm | completeness | camera RMSE mm | failures |",
                   "|---|---|---|---|---|---|"]
-        for line in summary(values.split(","), rows):
+        table = summary(values.split(","), rows)
+        for line in table:
             lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
                          f"{_cell(line['accuracy_median_mm'])} | {_cell(line['completeness'], '{:.1%}')} | "
                          f"{_cell(line['camera_rmse_mm'])} | {'; '.join(line['reasons']) or '-'} |")
-        lines.append("")
+        failing = [line["value"] for line in table if line["success_rate"] < 1]
+        finding = (f"runs failed at {', '.join(failing)}; there the sample holds the capture and the reason, "
+                   "no points, and `sample` exits 3" if failing else
+                   f"every run succeeded, down to {table[0]['value']}; accuracy is the price of the low values")
+        lines += ["", f"Finding: {finding}.", ""]
     return "\n".join(lines)
