@@ -38,6 +38,14 @@ def run_cli(*args: str, cwd: Path | None = None, timeout: float = 300) -> subpro
                           cwd=cwd, timeout=timeout, env=env)
 
 
+def sigint_as_in_a_terminal() -> None:
+    """preexec_fn for a child that a test will Ctrl-C: a shell's background job (how CI may be
+    started) inherits SIGINT ignored, and Python then never raises KeyboardInterrupt."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture
 def empty_blend():
     """A factory-fresh, empty Blender session for each test that touches bpy."""

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, run_cli
+from conftest import REPO, run_cli, sigint_as_in_a_terminal
 
 
 def _bars_in_blend(blend: Path) -> list[tuple[str, int]]:
@@ -103,7 +103,8 @@ def test_ctrl_c_cancels_without_leaving_output(tmp_path):
     out = tmp_path / "big"
     process = subprocess.Popen([sys.executable, "-m", "rebar_synth", "generate", "--layout", "slab",
                                 "--param", "bars_x=60", "--param", "bars_y=60", "--level-of-detail", "full",
-                                "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=sigint_as_in_a_terminal)
     deadline = time.time() + 120
     while not list(tmp_path.glob(".big.partial-*")) and time.time() < deadline and process.poll() is None:
         time.sleep(0.05)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from conftest import run_cli
+from conftest import run_cli, sigint_as_in_a_terminal
 from rebar_synth.core import ply
 
 SMALL = ["--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--param", "chairs=false",
@@ -31,7 +31,8 @@ def test_a_killed_run_resumes_to_the_same_files_as_an_uninterrupted_one(tmp_path
     resumed = tmp_path / "resumed"
     command = [sys.executable, "-m", "rebar_synth", "dataset", *SMALL, "--count", "3", "--seed", "10",
                "--out", str(resumed)]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=sigint_as_in_a_terminal)
     deadline = time.time() + 300
     while time.time() < deadline and not (resumed / "samples" / "000010" / "metrics.json").is_file():
         time.sleep(0.1)
