@@ -26,6 +26,7 @@ import numpy as np
 
 from .core import align, dense, sfm
 from .core.cameras import Intrinsics
+from .core.errors import UserError
 
 POSE_SOURCES = ("gt-align", "apriltag", "known")
 MAX_CAMERA_RMSE_MM = 20.0  # beyond, the model is wrong however many images it registered
@@ -47,6 +48,19 @@ class PhotogrammetryOptions:
     dense_backend: str = "auto"
     icp: bool = False
     max_camera_rmse_mm: float = MAX_CAMERA_RMSE_MM
+
+    def check(self) -> "PhotogrammetryOptions":
+        self.sfm.check()
+        if self.dense_backend not in dense.BACKENDS:
+            raise UserError(f"{self.dense_backend!r} is not a dense backend; allowed: {', '.join(dense.BACKENDS)}",
+                            field="--dense-backend")
+        if self.dense_backend == "cuda":
+            import pycolmap
+
+            if not pycolmap.has_cuda:
+                raise UserError("this pycolmap has no CUDA (pip install pycolmap-cuda12 on a CUDA machine); "
+                                "allowed here: auto, cpu", field="--dense-backend")
+        return self
 
 
 @dataclass

@@ -80,8 +80,10 @@ class SampleOptions:
         if not 0.0 <= self.photogrammetry.min_registered <= 1.0:
             raise UserError(f"{self.photogrammetry.min_registered} is not allowed; allowed: a share in [0, 1]",
                             field="--min-registered")
+        if self.apriltag_mm is not None and not 10.0 <= self.apriltag_mm <= 2000.0:
+            raise UserError(f"{self.apriltag_mm:g} is not allowed; allowed: 10 to 2000 mm", field="--apriltag-mm")
         render_presets.preset(self.preset)
-        self.photogrammetry.sfm.check()
+        self.photogrammetry.check()
         return self
 
     @property

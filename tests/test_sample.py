@@ -154,6 +154,9 @@ def test_mesh_mode_samples_every_true_surface_without_rendering(tmp_path):
     (["--distance", "40"], "capture.distance_m: placed only 0 of 8 views"),  # too far: no rebar in view
     (["--resolution", "wide"], "--resolution"),
     (["--hdri-dir", "/no/such/hdris"], "--hdri-dir"),
+    (["--mode", "sfm-mvs", "--apriltag-mm", "-5"], "--apriltag-mm"),
+    (["--mode", "sfm-mvs", "--min-registered", "1.5"], "--min-registered"),
+    (["--mode", "sfm-mvs", "--no-images"], "--no-images"),
 ])
 def test_bad_sample_input_is_one_line_and_writes_nothing(tmp_path, args, field):
     out = tmp_path / "s"
