@@ -525,7 +525,8 @@ def _sweep(family: _Family, score_plane, rho_limits) -> _Winner:
         best_k = np.where(better, k, best_k)
         best = np.where(better, score, best)
         previous = score
-    curvature = left + right - 2 * best
+    with np.errstate(invalid="ignore"):  # -inf neighbours (the range's ends) give nan: not peaked
+        curvature = left + right - 2 * best
     peaked = np.isfinite(curvature) & (curvature < 0)  # a maximum inside the range, not at its end
     with np.errstate(divide="ignore", invalid="ignore"):
         offset = np.clip(np.where(peaked, 0.5 * (left - right) / curvature, 0.0), -0.5, 0.5)

@@ -12,6 +12,7 @@ with the exact poses, which separates MVS error from pose error.
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -102,6 +103,7 @@ def extract_and_match(database: Path, image_dir: Path, names: list[str], intrins
         camera_model="PINHOLE", camera_params=f"{intrinsics.fx},{intrinsics.fy},{intrinsics.cx},{intrinsics.cy}")
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.sift.max_num_features = options.max_features
+    extraction.num_threads = os.cpu_count() or 1  # said outright: "all threads" (-1) logs a memory warning
     start = time.perf_counter()
     cancellable(pycolmap.extract_features, database, image_dir, image_names=names,
                 camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction,
