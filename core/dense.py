@@ -120,14 +120,11 @@ def _shift_principal_points(workspace: Path, reconstruction) -> None:
 
 def registered_views(reconstruction) -> list:
     """(name, K, camera_to_world) of each registered image, by name."""
-    views = []
-    for image in sorted(reconstruction.images.values(), key=lambda image: image.name):
-        if not image.has_pose:
-            continue
-        world_to_camera = np.vstack([np.asarray(image.cam_from_world().matrix()), [0.0, 0.0, 0.0, 1.0]])
-        views.append((image.name, reconstruction.cameras[image.camera_id].calibration_matrix(),
-                      np.linalg.inv(world_to_camera)))
-    return views
+    from .align import camera_poses
+
+    poses = camera_poses(reconstruction)
+    return [(name, reconstruction.cameras[reconstruction.find_image_with_name(name).camera_id].calibration_matrix(),
+             poses[name]) for name in sorted(poses)]
 
 
 def _cpu_depth_maps(workspace: Path, reconstruction, stereo_options, progress) -> None:

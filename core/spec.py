@@ -224,6 +224,12 @@ def _check_section_types(spec: dict, errs: list[str]) -> None:
             errs.append("lighting.file: an HDRI lighting needs a file (a path or 'builtin:<name>')")
 
 
+def _unknown_fields(section: dict, path: str, allowed: tuple[str, ...], errs: list[str]) -> None:
+    for key in section:
+        if key not in allowed:
+            errs.append(f"{path}.{key}: unknown field; allowed: {', '.join(allowed)}")
+
+
 def _check_markers(markers, errs: list[str]) -> None:
     """Calibration targets: AprilTags of family 36h11, lying where the spec puts them (``center_m``)."""
     if not isinstance(markers, list):
@@ -234,9 +240,7 @@ def _check_markers(markers, errs: list[str]) -> None:
         if not isinstance(marker, dict):
             errs.append(f"{path}: must be a JSON object")
             continue
-        for key in marker:
-            if key not in MARKER_FIELDS:
-                errs.append(f"{path}.{key}: unknown field; allowed: {', '.join(MARKER_FIELDS)}")
+        _unknown_fields(marker, path, MARKER_FIELDS, errs)
         _choice(marker.get("type"), f"{path}.type", ("apriltag",), errs)
         _choice(marker.get("family"), f"{path}.family", ("36h11",), errs)
         _integer(marker.get("id"), f"{path}.id", 0, APRILTAG_36H11_IDS - 1, errs)
@@ -254,9 +258,7 @@ def _check_bar(bar, path: str, errs: list[str]) -> None:
     if not isinstance(bar, dict):
         errs.append(f"{path}: must be a JSON object")
         return
-    for key in bar:
-        if key not in BAR_FIELDS:
-            errs.append(f"{path}.{key}: unknown field; allowed: {', '.join(BAR_FIELDS)}")
+    _unknown_fields(bar, path, BAR_FIELDS, errs)
     _integer(bar.get("id"), f"{path}.id", 1, 2**31 - 1, errs)
     _choice(bar.get("role"), f"{path}.role", ROLES, errs)
     designation = bar.get("designation")
@@ -344,9 +346,7 @@ def _check_ribs(ribs, path: str, diameter_mm: float, errs: list[str]) -> bool:
     if not isinstance(ribs, dict):
         errs.append(f"{path}: must be a JSON object")
         return False
-    for key in ribs:
-        if key not in RIB_FIELDS:
-            errs.append(f"{path}.{key}: unknown field; allowed: {', '.join(RIB_FIELDS)}")
+    _unknown_fields(ribs, path, RIB_FIELDS, errs)
     ok = _choice(ribs.get("type"), f"{path}.type", RIB_TYPES, errs)
     ok &= _number(ribs.get("height_mm"), f"{path}.height_mm", 0.0, 0.25 * diameter_mm, errs)
     ok &= _number(ribs.get("spacing_mm"), f"{path}.spacing_mm", 0.1 * diameter_mm, 5.0 * diameter_mm, errs)
