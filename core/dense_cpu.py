@@ -52,6 +52,7 @@ import cv2
 import numpy as np
 
 from .errors import UserError
+from .planes import ransac_plane
 
 SWEEPS = ("auto", "scene", "fronto", "both")
 
@@ -278,23 +279,12 @@ def dominant_plane(points: np.ndarray | None, camera_centres: np.ndarray, iterat
         return None
     points = np.asarray(points, float)
     camera_centres = np.asarray(camera_centres, float).reshape(-1, 3)
-    rng = np.random.default_rng(seed)
     tolerance = 0.005 * float(np.median(np.linalg.norm(points - camera_centres.mean(0), axis=1)))
-    triples = points[rng.integers(0, len(points), (iterations, 3))]
-    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
-    length = np.linalg.norm(normals, axis=1)
-    usable = length > 1e-12
-    if not usable.any():
+    found = ransac_plane(points, tolerance, iterations, seed)
+    if found is None or found[2].mean() < min_share:
         return None
-    normals, triples = normals[usable] / length[usable, None], triples[usable]
-    offsets = np.einsum("ij,ij->i", normals, triples[:, 0])
-    sample = points[rng.choice(len(points), min(len(points), 5000), replace=False)]
-    best = int(np.argmax((np.abs(sample @ normals.T - offsets) < tolerance).sum(0)))
-    inliers = np.abs(points @ normals[best] - offsets[best]) < tolerance
-    if inliers.mean() < min_share:
-        return None
+    normal, _, inliers = found
     centre = points[inliers].mean(0)
-    normal = np.linalg.svd(points[inliers] - centre, full_matrices=False)[2][-1]  # least squares on the inliers
     if np.median(camera_centres @ normal) < centre @ normal:
         normal = -normal
     # The high end (towards the cameras: the bars over the ground) reaches far into the tail, as in

@@ -32,7 +32,7 @@ MAX_DIAMETER_MM = 100.0
 MAX_BEND_RADIUS_M = 10_000.0  # a gentle bow of a long bar is a bend of kilometre radius
 DEFAULT_GSD_MM = 0.91  # a 26 mm-equivalent phone camera at 1024 x 768 (f = 769 px), 0.7 m away
 TOP_LEVEL_FIELDS = ("schema", "version", "seed", "units", "layout", "bars", "geometry",
-                    "appearance", "lighting", "ground", "capture", "defects", "markers")
+                    "appearance", "lighting", "ground", "capture", "defects", "markers", "source")
 MARKER_FIELDS = ("type", "family", "id", "size_m", "center_m", "yaw_deg")
 APRILTAG_36H11_IDS = 587
 BAR_FIELDS = ("id", "role", "designation", "diameter_mm", "centerline_m", "bend_radius_m",
@@ -116,6 +116,7 @@ def normalize(spec: dict) -> dict:
     out.setdefault("ground", appearance.random_ground(seed))
     out.setdefault("capture", {})
     out.setdefault("markers", [])
+    out.setdefault("defects", [])
     for marker in out["markers"] if isinstance(out["markers"], list) else []:
         if isinstance(marker, dict):
             marker.setdefault("type", "apriltag")
@@ -178,6 +179,7 @@ def problems(spec: dict) -> list[str]:
     _integer(spec.get("seed"), "seed", 0, 2**32 - 1, errs)
     _check_section_types(spec, errs)
     _check_markers(spec.get("markers"), errs)
+    _check_defects(spec.get("defects"), errs)
     bars = spec.get("bars")
     if not isinstance(bars, list) or not bars:
         errs.append("bars: must be a non-empty list of bars")
@@ -252,6 +254,22 @@ def _check_markers(markers, errs: list[str]) -> None:
                            and abs(v) <= MAX_EXTENT_M for v in centre)):
             errs.append(f"{path}.center_m: {centre!r} is not allowed; allowed: [x, y, z] in meters, "
                         f"each within +-{MAX_EXTENT_M:g}")
+
+
+def _check_defects(defects, errs: list[str]) -> None:
+    """Recorded defects (core/defects.py writes them): the truth an inspection is scored against."""
+    from .defects import KINDS
+
+    if not isinstance(defects, list):
+        errs.append("defects: must be a list of recorded defects")
+        return
+    for i, record in enumerate(defects):
+        if not isinstance(record, dict):
+            errs.append(f"defects[{i}]: must be a JSON object")
+            continue
+        _choice(record.get("type"), f"defects[{i}].type", KINDS, errs)
+        if not isinstance(record.get("bar"), int) or isinstance(record.get("bar"), bool):
+            errs.append(f"defects[{i}].bar: {record.get('bar')!r} is not allowed; allowed: a bar id")
 
 
 def _check_bar(bar, path: str, errs: list[str]) -> None:
