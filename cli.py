@@ -94,6 +94,42 @@ def build_parser() -> argparse.ArgumentParser:
     _capture_arguments(sweep)
     sweep.set_defaults(mode="sfm-mvs")  # where photogrammetry fails; the other modes can be swept too
 
+    ev = commands.add_parser("evaluate", help="instance AP of a per-point prediction against a sample's labels",
+                             description="AP over IoU 0.50:0.05:0.95 (ap_coco) and 0.50:0.05:0.90 (ap_scannet, "
+                                         "ScanNet's code), AP50, AP25, precision and recall at IoU 0.5, per class "
+                                         "and overall.  Prediction formats: core/instance_metrics.py.")
+    ev.add_argument("--sample", type=Path, required=True, help="sample folder (its points.ply holds the labels)")
+    ev.add_argument("--pred", type=Path, required=True, help="per-point instance ids (.npy/.txt/.npz) or OneFormer3D .npz")
+    ev.add_argument("--out", type=Path, help="write the full metrics here as JSON")
+    ev.add_argument("--min-region-size", type=int, default=100, help="ignore smaller true instances (ScanNet: 100)")
+
+    seg = commands.add_parser("segment", help="baseline instance segmentation of a sample's points (CPU, no training)")
+    seg.add_argument("--sample", type=Path, required=True, help="sample folder with points.ply, or a .ply file")
+    seg.add_argument("--out", type=Path, required=True, help="prediction .npz (instance, line, score_ids, score_values)")
+
+    ins = commands.add_parser("inspect", help="scan against design: diameters, spacings, issues, report picture",
+                              description="Writes DIR/report.json and DIR/plan.png.  Defaults: bar spacing +- "
+                                          "max(10 %%, 15 mm), tie spacing +- 1/12 of the member.")
+    ins.add_argument("--design", type=Path, required=True, help="design spec (.json) or IFC (.ifc)")
+    ins.add_argument("--scan", type=Path, required=True, help="sample folder with points.ply, or a .ply file")
+    ins.add_argument("--out", type=Path, required=True, help="report folder")
+    ins.add_argument("--spacing-tolerance-mm", type=float, default=15.0)
+    ins.add_argument("--spacing-tolerance-ratio", type=float, default=0.10)
+    ins.add_argument("--tie-tolerance-share", type=float, default=1 / 12, help="of the member's least dimension")
+    ins.add_argument("--diameters", default="auto",
+                     help="candidate sizes: auto (the design's series), cns, astm, or designations D10,D13,...")
+    ins.add_argument("--register", default="auto", choices=("auto", "always", "never"),
+                     help="register the scan to the design first (auto: when few points lie on design bars)")
+    ins.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+
+    tr = commands.add_parser("track", help="issues across checkpoints: persisting, resolved, new")
+    tr.add_argument("--reports", type=Path, nargs="+", required=True, help="report.json files (or folders), in time order")
+    tr.add_argument("--out", type=Path, required=True, help="tracking .json")
+
+    ifc = commands.add_parser("export-ifc", help="write a spec as IFC4 (IfcReinforcingBar, swept-disk bodies)")
+    ifc.add_argument("--spec", type=Path, required=True)
+    ifc.add_argument("--out", type=Path, required=True, help=".ifc file")
+
     val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
     val.add_argument("file", type=Path)
     val.add_argument("--all", action="store_true", help="list every problem, one per line")
@@ -121,6 +157,9 @@ def _scene_arguments(parser) -> None:
     parser.add_argument("--hdri-dir", type=Path, help="folder of .hdr/.exr files to light with")
     parser.add_argument("--ground", choices=GROUND_TYPES, help="ground material (default: drawn from the seed)")
     parser.add_argument("--lighting", choices=LIGHTING_TYPES, help="hdri or sky (default: drawn from the seed)")
+    parser.add_argument("--defects", help="as-built defects: 'random' (one of each kind), a JSON list or a .json "
+                                          "file, e.g. '[{\"type\": \"shift\", \"bar\": 3, \"by_m\": 0.04}]'; "
+                                          "kinds: shift, diameter, missing, tie")
 
 
 def _capture_arguments(parser) -> None:
@@ -208,6 +247,15 @@ def _parse_params(items: list[str]) -> dict:
 
 
 def make_spec_from_args(args) -> dict:
+    document = _design_from_args(args)
+    if getattr(args, "defects", None):
+        from .core import defects
+
+        document = defects.apply(document, defects.parse_requests(args.defects))
+    return document
+
+
+def _design_from_args(args) -> dict:
     from .core import spec as spec_mod
 
     if args.spec is not None:
@@ -318,6 +366,139 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _points_of(path: Path, field: str):
+    """A sample folder's points.ply or a .ply file: the structured point array."""
+    from .core import ply
+
+    file = path / "points.ply" if path.is_dir() else path
+    if not file.is_file():
+        where = f"'{path}' holds no points.ply" if path.is_dir() else f"no such file '{path}'"
+        raise UserError(f"{where}; allowed: a sample folder with points.ply (a failed sample has none) or a .ply file",
+                        field=field)
+    return ply.read(file)
+
+
+def _xyz(data):
+    import numpy as np
+
+    return np.column_stack([data["x"], data["y"], data["z"]]).astype(float)
+
+
+def cmd_evaluate(args) -> int:
+    from .core import instance_metrics
+
+    data = _points_of(args.sample, "--sample")
+    prediction = instance_metrics.load_prediction(args.pred, len(data))
+    result = instance_metrics.evaluate(data["instance"], data["semantic"], prediction,
+                                       instance_metrics.PRODUCT_CLASSES, min_region_size=args.min_region_size)
+    if args.out:
+        _write_json(args.out, result)
+    overall = result["all"]
+    print("all bars: " + ", ".join(f"{k} {'-' if overall[k] is None else f'{overall[k]:.1f}'}"
+                                   for k in ("ap_coco", "ap_scannet", "ap50", "ap25", "precision50", "recall50"))
+          + (f" (wrote {args.out})" if args.out else ""))
+    return 0
+
+
+def cmd_segment(args) -> int:
+    import numpy as np
+
+    from .core import segment
+
+    data = _points_of(args.sample, "--sample")
+    result = segment.segment(_xyz(data))
+    ids = np.array(sorted(result.scores), dtype=np.int64)
+    if args.out.suffix != ".npz":
+        raise UserError(f"'{args.out}' must end in .npz", field="--out")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(f".{args.out.stem}.tmp.npz")
+    np.savez_compressed(tmp, instance=result.instance.astype(np.int64), line=result.line.astype(np.int64),
+                        score_ids=ids, score_values=np.array([result.scores[i] for i in ids]))
+    tmp.replace(args.out)
+    print(f"wrote {args.out}: {len(ids)} bar instances from {len(result.lines)} line instances, "
+          f"{int((result.instance > 0).sum()):,} of {len(data):,} points ({sum(result.seconds.values()):.1f} s)")
+    return 0
+
+
+def load_design(path: Path) -> dict:
+    from .core import ifc, spec as spec_mod
+
+    if path.suffix.lower() == ".ifc":
+        return spec_mod.check(ifc.read_design(path))
+    return spec_mod.check(spec_mod.load(path))
+
+
+def cmd_inspect(args) -> int:
+    from tqdm import tqdm
+
+    from .core import inspection, output, report_plot
+
+    design = load_design(args.design)
+    points = _xyz(_points_of(args.scan, "--scan"))
+    tolerances = inspection.Tolerances(spacing_mm=args.spacing_tolerance_mm, spacing_ratio=args.spacing_tolerance_ratio,
+                                       tie_share_of_member=args.tie_tolerance_share).check()
+    candidates = args.diameters if args.diameters in ("auto", "cns", "astm") else args.diameters.split(",")
+    with tqdm(total=100, desc="inspect", leave=False, disable=None) as bar:
+        def progress(what, share):
+            bar.set_postfix_str(what)
+            bar.update(int(share * 100) - bar.n)
+            if args.progress_file:
+                args.progress_file.write_text(json.dumps({"stage": what, "share": share}), encoding="utf-8")
+
+        report = inspection.inspect(design, points, tolerances, candidates, args.register, progress)
+    report = {"design": str(args.design), "scan": str(args.scan)} | report
+    with output.staged_folder(args.out) as staging:
+        _write_json(staging / "report.json", report)
+        report_plot.plan_view(design, report, staging / "plan.png")
+    issues = report["issues"]
+    print(f"wrote {args.out}: {len(issues)} issue{'s' if len(issues) != 1 else ''}"
+          + "".join(f"\n  {issue['message']}" for issue in issues))
+    return 0
+
+
+def cmd_track(args) -> int:
+    from .core import inspection
+
+    reports, names = [], []
+    for path in args.reports:
+        file = path / "report.json" if path.is_dir() else path
+        if not file.is_file():
+            raise UserError(f"no such report '{file}'; allowed: report.json files written by inspect", field="--reports")
+        try:
+            report = json.loads(file.read_text(encoding="utf-8"))
+        except json.JSONDecodeError as exc:
+            raise UserError(f"'{file}' is not valid JSON ({exc})", field="--reports") from None
+        if not isinstance(report, dict) or "issues" not in report:
+            raise UserError(f"'{file}' is not an inspection report (no issues list)", field="--reports")
+        reports.append(report)
+        names.append(file.parent.name if file.name == "report.json" else file.stem)
+    if len(reports) < 2:
+        raise UserError("tracking needs at least two checkpoints' reports", field="--reports")
+    result = inspection.track(reports, names)
+    _write_json(args.out, result)
+    for step in result["steps"]:
+        print(f"{step['from']} -> {step['to']}: {len(step['persisting'])} persisting, {len(step['resolved'])} resolved"
+              f" ({', '.join(step['resolved']) or '-'}), {len(step['new'])} new ({', '.join(step['new']) or '-'})")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_export_ifc(args) -> int:
+    from .core import ifc, spec as spec_mod
+
+    document = spec_mod.check(spec_mod.load(args.spec))
+    ifc.export_spec(document, args.out)
+    print(f"wrote {args.out} ({len(document['bars'])} IfcReinforcingBar)")
+    return 0
+
+
+def _write_json(path: Path, document) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
 def cmd_validate(args) -> int:
     from .core import spec as spec_mod
 
@@ -352,8 +533,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         signal.signal(signal.SIGTERM, _interrupt)  # a terminated worker cleans up like Ctrl-C
-        commands = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "validate": cmd_validate, "sweep": cmd_sweep,
-                    "bench": cmd_bench}
+        commands = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "validate": cmd_validate,
+                    "sweep": cmd_sweep, "bench": cmd_bench, "evaluate": cmd_evaluate, "segment": cmd_segment,
+                    "inspect": cmd_inspect, "track": cmd_track, "export-ifc": cmd_export_ifc}
         return commands[args.command](args)
     except UserError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -28,7 +28,7 @@ from typing import Callable
 
 import numpy as np
 
-from .core import cameras as cam, camera_files, coco, labels as labels_mod, ply, render_presets
+from .core import cameras as cam, camera_files, coco, defects, labels as labels_mod, ply, render_presets
 from .core.depth_model import DepthErrorModel, merge, view_points
 from .core.errors import UserError
 from .core.ground_truth import BarDistance, sample_surface
@@ -167,6 +167,8 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
     stages = _Stages(progress)
     with staged_folder(out) as stage_dir:
         (stage_dir / "spec.json").write_text(dumps(spec), encoding="utf-8")
+        if spec["defects"]:  # the design the defects depart from: what `inspect --design` takes
+            (stage_dir / "design.json").write_text(dumps(defects.design_of(spec)), encoding="utf-8")
         bars = bar_models(spec)
         distance = stages.run("ground_truth", BarDistance, bars)
         intrinsics = cam.phone_intrinsics(*options.resolution)

@@ -1,0 +1,129 @@
+"""Spacing between bars: straight centreline pieces grouped by direction, neighbours paired.
+
+A spacing is the distance between two parallel centre lines where they overlap, measured
+across their mean direction at stations along the overlap and averaged (a bowed bar's
+spacing changes along it).  Neighbours are the pairs of a relative neighbourhood graph of the
+pieces' offsets across the direction (no third piece nearer to both), no farther apart than
+1.5 times either piece's nearest neighbour: a slab layer pairs each bar with the next, a column
+perimeter pairs bars along a face, a stack of ties pairs each tie with the next one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PARALLEL_DEG = 10.0
+MIN_OVERLAP_SHARE = 0.3  # of the shorter piece: two pieces that barely overlap are not neighbours
+NEIGHBOUR_REACH = 1.5
+STATION_M = 0.02
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A straight piece of centreline; ``owner`` is the bar (or line instance) it belongs to."""
+
+    owner: int
+    start: np.ndarray
+    end: np.ndarray
+
+    @property
+    def direction(self) -> np.ndarray:
+        d = self.end - self.start
+        return d / np.linalg.norm(d)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.end - self.start))
+
+
+def spacing(a: Piece, b: Piece) -> float | None:
+    """Mean distance between the two centre lines over their overlap; None if not parallel or apart."""
+    if abs(a.direction @ b.direction) < np.cos(np.radians(PARALLEL_DEG)):
+        return None
+    mean = a.direction + np.sign(a.direction @ b.direction) * b.direction
+    axis = mean / np.linalg.norm(mean)
+    ta = sorted((a.start @ axis, a.end @ axis))
+    tb = sorted((b.start @ axis, b.end @ axis))
+    low, high = max(ta[0], tb[0]), min(ta[1], tb[1])
+    if high - low < MIN_OVERLAP_SHARE * min(ta[1] - ta[0], tb[1] - tb[0]):
+        return None
+    stations = np.linspace(low, high, max(2, int((high - low) / STATION_M) + 1))
+    offset = _point_at(b, axis, stations) - _point_at(a, axis, stations)
+    across = offset - np.outer(offset @ axis, axis)
+    return float(np.linalg.norm(across, axis=1).mean())
+
+
+def _point_at(piece: Piece, axis: np.ndarray, t: np.ndarray) -> np.ndarray:
+    d = piece.end - piece.start
+    s = (t - piece.start @ axis) / (d @ axis)
+    return piece.start + np.outer(s, d)
+
+
+def neighbour_pairs(pieces: list[Piece]) -> list[tuple[int, int, float]]:
+    """(index a, index b, spacing) of neighbouring parallel pieces of different owners."""
+    out = []
+    for group in _parallel_groups(pieces):
+        out += _neighbours_in_group([pieces[i] for i in group], group)
+    return out
+
+
+def _parallel_groups(pieces: list[Piece]) -> list[list[int]]:
+    cos = np.cos(np.radians(PARALLEL_DEG))
+    left = list(range(len(pieces)))
+    groups = []
+    while left:
+        seed = pieces[left[0]].direction
+        members = [i for i in left if abs(pieces[i].direction @ seed) >= cos]
+        groups.append(members)
+        left = [i for i in left if i not in members]
+    return groups
+
+
+def _neighbours_in_group(group: list[Piece], index: list[int]) -> list[tuple[int, int, float]]:
+    n = len(group)
+    if n < 2:
+        return []
+    distance = np.full((n, n), np.inf)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if group[i].owner != group[j].owner:
+                value = spacing(group[i], group[j])
+                if value is not None:
+                    distance[i, j] = distance[j, i] = value
+    nearest = distance.min(1)
+    pairs = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            d = distance[i, j]
+            if not np.isfinite(d) or d > NEIGHBOUR_REACH * min(nearest[i], nearest[j]):
+                continue
+            blocked = np.maximum(distance[i], distance[j]) < d
+            blocked[[i, j]] = False
+            if not blocked.any():
+                pairs.append((index[i], index[j], float(d)))
+    return pairs
+
+
+def bar_spacings(pieces: list[Piece]) -> dict[tuple[int, int], float]:
+    """Spacing per pair of owners (smaller id first), the median over their neighbouring pieces
+    (a tie's four sides each measure the spacing to the next tie; the median leaves out the
+    side where a tie's two ends lie on each other, one bar diameter apart)."""
+    values: dict[tuple[int, int], list[float]] = {}
+    for i, j, d in neighbour_pairs(pieces):
+        key = tuple(sorted((pieces[i].owner, pieces[j].owner)))
+        values.setdefault(key, []).append(d)
+    return {key: float(np.median(v)) for key, v in sorted(values.items())}
+
+
+def mean_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> float | None:
+    """The spacing of two bars from their pieces (measured lines): each piece of one to its
+    nearest parallel piece of the other (a tie's front side to the next tie's front side, not
+    its back), the median over the pieces."""
+    values = []
+    for a in pieces_a:
+        found = [d for b in pieces_b if (d := spacing(a, b)) is not None]
+        if found:
+            values.append(min(found))
+    return float(np.median(values)) if values else None
