@@ -2,8 +2,8 @@
 
 The design is a spec (as designed) or an IFC read by ``ifc.read_design``.  The scan is a
 point cloud; when it is not in the design's frame (few points on the design's bars) it is
-registered first: principal axes for a coarse start (four hypotheses), then ICP at shrinking
-distances.  Measured line instances are matched to design bars by their centrelines; a bar's
+registered first: matched centroids and principal axes turned in 30-degree steps for coarse
+starts, each refined by ICP on a few thousand points, the best refined at shrinking distances.  Measured line instances are matched to design bars by their centrelines; a bar's
 diameter is the majority of its lines' Hough classes (several lines may show one bar, the
 inspection paper's rebar level), a spacing the mean over the lines of its two bars.
 
@@ -134,27 +134,38 @@ def _register(points: np.ndarray, models, mode: str) -> tuple[np.ndarray, dict]:
     rebar = points[segment.segment(points).instance > 0]
     if len(rebar) < 100:
         raise UserError("the scan holds too few rebar points to register it to the design", field="--scan")
-    best = None
+    rng = np.random.default_rng(0)
+    probe = rebar[rng.choice(len(rebar), min(len(rebar), 4000), replace=False)]
+    scored = []
     for start in _coarse_starts(rebar, surface):
-        moved = transform_points(start, rebar)
-        matrix, rmse = start, None
-        for reach in (0.05, 0.02, 0.008):
-            step, _ = icp_refine(moved, surface, max_distance_m=reach, iterations=30)
-            moved = transform_points(step, moved)
-            matrix = _compose(step, matrix)
-        distance = _nearest(moved, surface)
-        rmse = float(np.sqrt(np.mean(np.minimum(distance, 0.05) ** 2)))
-        coarse = float(np.sqrt(np.mean(np.minimum(_nearest(transform_points(start, rebar), surface), 0.05) ** 2)))
-        if best is None or rmse < best[1]:
-            best = (matrix, rmse, coarse)
-    matrix, rmse, coarse = best
+        matrix = _icp(probe, surface, start, (0.1, 0.03))
+        scored.append((_rmse(transform_points(matrix, probe), surface), matrix, start))
+    _, matrix, start = min(scored, key=lambda item: item[0])
+    fine = rebar[rng.choice(len(rebar), min(len(rebar), 40_000), replace=False)]
+    matrix = _icp(fine, surface, matrix, (0.02, 0.008, 0.004))
     return transform_points(matrix, points), {
-        "registered": True, "share_on_design_bars": round(near, 4), "coarse_rmse_mm": round(coarse * 1000, 2),
-        "fine_rmse_mm": round(rmse * 1000, 2), "scan_to_design": np.round(matrix, 9).tolist()}
+        "registered": True, "share_on_design_bars": round(near, 4),
+        "coarse_rmse_mm": round(_rmse(transform_points(start, fine), surface) * 1000, 2),
+        "fine_rmse_mm": round(_rmse(transform_points(matrix, fine), surface) * 1000, 2),
+        "scan_to_design": np.round(matrix, 9).tolist()}
 
 
-def _coarse_starts(source: np.ndarray, target: np.ndarray) -> list[np.ndarray]:
-    """Principal-axes alignments: the four proper sign choices of the axes."""
+def _icp(points: np.ndarray, surface: np.ndarray, start: np.ndarray, reaches) -> np.ndarray:
+    matrix = start
+    for reach in reaches:
+        step, _ = icp_refine(transform_points(matrix, points), surface, max_distance_m=reach, iterations=30)
+        matrix = _compose(step, matrix)
+    return matrix
+
+
+def _rmse(points: np.ndarray, surface: np.ndarray, cap: float = 0.05) -> float:
+    """Root mean square distance to the design's surface, each capped (unmodelled points count, not dominate)."""
+    return float(np.sqrt(np.mean(np.minimum(_nearest(points, surface), cap) ** 2)))
+
+
+def _coarse_starts(source: np.ndarray, target: np.ndarray, turns: int = 12) -> list[np.ndarray]:
+    """Centroids matched, principal axes aligned, then turned about the thinnest axis in 30-degree
+    steps, both ways up: a square mesh's principal axes in its plane are arbitrary."""
     def frame(p):
         centre = p.mean(0)
         axes = np.linalg.eigh(np.cov((p - centre).T))[1][:, ::-1]
@@ -163,9 +174,12 @@ def _coarse_starts(source: np.ndarray, target: np.ndarray) -> list[np.ndarray]:
     cs, axes_s = frame(source)
     ct, axes_t = frame(target)
     starts = []
-    for signs in ((1, 1, 1), (-1, -1, 1), (-1, 1, -1), (1, -1, -1)):
-        rotation = axes_t @ np.diag(signs) @ axes_s.T
-        starts.append(np.hstack([rotation, (ct - rotation @ cs)[:, None]]))
+    for flip in (np.diag([1.0, 1, 1]), np.diag([1.0, -1, -1])):
+        for k in range(turns):
+            c, s = np.cos(2 * np.pi * k / turns), np.sin(2 * np.pi * k / turns)
+            turn = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+            rotation = axes_t @ turn @ flip @ axes_s.T
+            starts.append(np.hstack([rotation, (ct - rotation @ cs)[:, None]]))
     return starts
 
 
