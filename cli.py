@@ -429,6 +429,7 @@ def load_design(path: Path) -> dict:
 
 
 def cmd_inspect(args) -> int:
+    import numpy as np
     from tqdm import tqdm
 
     from .core import inspection, output, report_plot
@@ -445,10 +446,11 @@ def cmd_inspect(args) -> int:
             if args.progress_file:
                 args.progress_file.write_text(json.dumps({"stage": what, "share": share}), encoding="utf-8")
 
-        report = inspection.inspect(design, points, tolerances, candidates, args.register, progress)
-    report = {"design": str(args.design), "scan": str(args.scan)} | report
+        result = inspection.inspect(design, points, tolerances, candidates, args.register, progress)
+    report = {"design": str(args.design), "scan": str(args.scan)} | result.report
     with output.staged_folder(args.out) as staging:
         _write_json(staging / "report.json", report)
+        np.save(staging / "point_status.npy", result.point_status)
         report_plot.plan_view(design, report, staging / "plan.png")
     issues = report["issues"]
     print(f"wrote {args.out}: {len(issues)} issue{'s' if len(issues) != 1 else ''}"

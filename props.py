@@ -81,6 +81,19 @@ class RebarSynthSettings(bpy.types.PropertyGroup):
     dataset_status: StringProperty(name="Dataset Status", default="")
     dataset_running: BoolProperty(name="Dataset Running", default=False)
 
+    # Inspect
+    design_path: StringProperty(name="Design", subtype="FILE_PATH",
+                                description="As-designed spec (.json, a sample's design.json) or IFC (.ifc)")
+    scan_path: StringProperty(name="Scan", subtype="DIR_PATH", description="A sample folder with points.ply")
+    report_dir: StringProperty(name="Report Folder", subtype="DIR_PATH", default="//inspection/")
+    spacing_tolerance_mm: FloatProperty(name="Spacing Tolerance (mm)", min=0.0, max=1000.0, default=15.0,
+                                        description="Bar spacing tolerance: the larger of this and the ratio")
+    spacing_tolerance_ratio: FloatProperty(name="Spacing Tolerance Ratio", min=0.0, max=1.0, default=0.10)
+    tie_tolerance_share: FloatProperty(name="Tie Tolerance (share of member)", min=0.0, max=1.0, default=1 / 12,
+                                       description="Tie and stirrup spacing tolerance (ACI 117: 1/12)")
+    inspect_status: StringProperty(name="Inspection Status", default="")
+    inspect_running: BoolProperty(name="Inspection Running", default=False)
+
 
 def register():
     bpy.utils.register_class(RebarSynthSettings)

@@ -59,6 +59,15 @@ class Tolerances:
         return max(self.spacing_ratio * design_mm, self.spacing_mm)
 
 
+POINT_NOT_REBAR, POINT_OK, POINT_ISSUE, POINT_UNMATCHED = 0, 1, 2, 3  # per-point status, for viewers
+
+
+@dataclass
+class Inspection:
+    report: dict  # JSON-ready
+    point_status: np.ndarray  # (N,) int8: POINT_* of each scan point (in the scan's own order)
+
+
 @dataclass
 class MeasuredLine:
     id: int
@@ -71,8 +80,8 @@ class MeasuredLine:
 
 def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerances(),
             candidates: str | list = "auto", register: str = "auto",
-            progress: Callable[[str, float], None] | None = None) -> dict:
-    """The report of one scan against one design (a JSON-ready dict)."""
+            progress: Callable[[str, float], None] | None = None) -> Inspection:
+    """The report of one scan against one design, and the status of each scan point."""
     tolerances.check()
     seconds: dict[str, float] = {}
     report_progress = progress or (lambda what, share: None)
@@ -105,7 +114,8 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
     spacings = _spacing_results(models, lines, tolerances)
     lap("comparison")
     report_progress("report", 0.95)
-    return {
+    issues = _issues(bars, spacings)
+    report = {
         "registration": registration,
         "tolerances": asdict(tolerances),
         "candidates": [name for name, _ in chosen],
@@ -114,9 +124,20 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
         "bars": bars,
         "spacings": spacings,
         "lines": [_line_record(line) for line in lines],
-        "issues": _issues(bars, spacings),
+        "issues": issues,
         "seconds": seconds | {"segmentation_stages": seg.seconds},
     }
+    return Inspection(report, _point_status(seg.line, lines, issues))
+
+
+def _point_status(point_line: np.ndarray, lines: list[MeasuredLine], issues: list[dict]) -> np.ndarray:
+    flagged = {b for issue in issues for b in issue["bars"]}
+    table = np.full(max([l.id for l in lines] + [int(point_line.max(initial=0))]) + 1, POINT_UNMATCHED, np.int8)
+    table[0] = POINT_NOT_REBAR
+    for line in lines:
+        table[line.id] = (POINT_UNMATCHED if line.bar is None
+                          else POINT_ISSUE if line.bar in flagged else POINT_OK)
+    return table[point_line]
 
 
 # ---------------------------------------------------------------- registration

@@ -4,8 +4,10 @@ import bpy
 
 from .capture import VIEW3D_PT_rebar_synth_capture, VIEW3D_PT_rebar_synth_dataset
 from .generate import VIEW3D_PT_rebar_synth_generate
+from .inspect import VIEW3D_PT_rebar_synth_inspect
 
-CLASSES = (VIEW3D_PT_rebar_synth_generate, VIEW3D_PT_rebar_synth_capture, VIEW3D_PT_rebar_synth_dataset)
+CLASSES = (VIEW3D_PT_rebar_synth_generate, VIEW3D_PT_rebar_synth_capture, VIEW3D_PT_rebar_synth_dataset,
+           VIEW3D_PT_rebar_synth_inspect)
 
 
 def register():

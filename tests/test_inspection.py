@@ -94,6 +94,11 @@ def test_report_flags_exactly_the_injected_bars_and_spacings(tmp_path, slab_with
     within = [s["error_mm"] for s in report["spacings"] if s["status"] == "ok"]
     assert len(within) >= 6 and max(abs(e) for e in within) < 2.0  # mesh points: the measurement is exact
     assert (out / "plan.png").stat().st_size > 10_000
+    status = np.load(out / "point_status.npy")
+    data, _ = _xyz(slab_with_defects)
+    assert len(status) == len(data)
+    assert (status[data["instance"] == 5] == 2).mean() > 0.8  # the wrong-diameter bar's points: an issue
+    assert (status[data["instance"] == 1] == 1).mean() > 0.8
 
 
 def test_tracking_reports_the_checkpoint_1_tie_resolved_at_checkpoint_2(tmp_path, column_checkpoints):
@@ -121,7 +126,7 @@ def test_a_scan_outside_the_design_frame_is_registered_first(tmp_path, slab_with
     angle = np.radians(20)
     rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
     moved = xyz @ rotation.T + [0.3, -0.2, 0.05]
-    report = inspection.inspect(design, moved)
+    report = inspection.inspect(design, moved).report
     registration = report["registration"]
     assert registration["registered"] and registration["fine_rmse_mm"] < registration["coarse_rmse_mm"]
     back = np.array(registration["scan_to_design"])
@@ -180,3 +185,32 @@ def test_random_defects_give_one_of_each_kind_and_replay():
     assert [d["type"] for d in first["defects"]] == list(defects.KINDS)
     assert dumps(first) == dumps(again)
     assert len({d["bar"] for d in first["defects"]}) == 4
+
+
+def test_the_inspect_panel_runs_inspect_and_colours_the_scan(empty_blend, tmp_path, slab_with_defects):
+    import subprocess
+
+    import rebar_synth
+    from rebar_synth.operators.inspect import inspect_command
+    from rebar_synth.scene.inspection_view import OBJECT_NAME, STATUS_COLOURS, show_report
+
+    bpy = empty_blend
+    rebar_synth.register()
+    try:
+        settings = bpy.context.scene.rebar_synth
+        settings.design_path = str(slab_with_defects / "design.json")
+        settings.scan_path = str(slab_with_defects)
+        settings.report_dir = str(tmp_path / "report")
+        progress = tmp_path / "progress.json"
+        command = inspect_command(settings, progress)
+        run = subprocess.run(command, capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr
+        assert json.loads(progress.read_text())["stage"] == "report"
+        assert show_report(tmp_path / "report", slab_with_defects) == 4
+        mesh = bpy.data.objects[OBJECT_NAME].data
+        colours = np.empty(len(mesh.vertices) * 4, np.float32)
+        mesh.color_attributes["status"].data.foreach_get("color", colours)
+        found = {tuple(c) for c in np.round(colours.reshape(-1, 4), 3)}
+        assert tuple(np.round(STATUS_COLOURS[2], 3)) in found and tuple(np.round(STATUS_COLOURS[1], 3)) in found
+    finally:
+        rebar_synth.unregister()

@@ -1,0 +1,53 @@
+"""The inspection's result in the viewport: the scan as a point mesh coloured by point status."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from ..core import ply
+
+OBJECT_NAME = "Rebar Inspection"
+MAX_POINTS = 300_000  # a viewport cloud: enough to read every bar, light enough to orbit
+# POINT_NOT_REBAR, POINT_OK, POINT_ISSUE, POINT_UNMATCHED (core.inspection)
+STATUS_COLOURS = np.array([[0.55, 0.55, 0.55, 1], [0.1, 0.75, 0.2, 1], [0.9, 0.1, 0.1, 1], [0.2, 0.4, 0.9, 1]],
+                          dtype=np.float32)
+
+
+def show_report(report_dir: Path, scan: Path) -> int:
+    """Show the scan coloured by the report in ``report_dir``; returns its number of issues."""
+    report = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
+    data = ply.read(scan / "points.ply" if scan.is_dir() else scan)
+    status = np.load(report_dir / "point_status.npy")
+    points = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float32)
+    if report["registration"].get("registered"):
+        matrix = np.asarray(report["registration"]["scan_to_design"])
+        points = (points @ matrix[:, :3].T + matrix[:, 3]).astype(np.float32)
+    show_points(points, status)
+    return len(report["issues"])
+
+
+def show_points(points: np.ndarray, status: np.ndarray, seed: int = 0) -> bpy.types.Object:
+    """(Re)create the point object: one vertex per point, a "status" colour attribute the
+    viewport's Attribute colour mode shows."""
+    if len(points) > MAX_POINTS:
+        keep = np.sort(np.random.default_rng(seed).choice(len(points), MAX_POINTS, replace=False))
+        points, status = points[keep], status[keep]
+    old = bpy.data.objects.get(OBJECT_NAME)
+    if old is not None:
+        mesh = old.data
+        bpy.data.objects.remove(old)
+        bpy.data.meshes.remove(mesh)
+    mesh = bpy.data.meshes.new(OBJECT_NAME)
+    mesh.vertices.add(len(points))
+    mesh.vertices.foreach_set("co", points.ravel())
+    colours = mesh.color_attributes.new("status", "FLOAT_COLOR", "POINT")
+    colours.data.foreach_set("color", STATUS_COLOURS[status].ravel())
+    mesh.color_attributes.active_color = colours
+    mesh.update()
+    obj = bpy.data.objects.new(OBJECT_NAME, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
