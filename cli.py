@@ -137,9 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
     bench.add_argument("--out", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep"), default="all",
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect"), default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
-                            "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails")
+                            "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
+                            "inspect: segmentation, diameters and spacings against the truth")
     return parser
 
 

@@ -85,7 +85,7 @@ def run_sample_suite() -> list[dict]:
     return rows
 
 
-SUITES = ("build", "sample", "sfm", "sweep")
+SUITES = ("build", "sample", "sfm", "sweep", "inspect")
 
 
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=SUITES) -> None:
@@ -118,6 +118,10 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         from .bench_photogrammetry import run_sweep_suite
 
         sections["sweep"] = run_sweep_suite(out.parent / "benchmarks")
+    if "inspect" in suites:
+        from .bench_inspection import inspect_report, run_inspect_suite
+
+        sections["inspect"] = inspect_report(run_inspect_suite())
     body = "".join(f"\n<!-- section:{name} -->{sections[name]}<!-- /section:{name} -->\n"
                    for name in SUITES if name in sections)
     out.write_text(header(command, blender or "?", [n for n in SUITES if n in suites]) + body, encoding="utf-8")
