@@ -4,11 +4,12 @@
 2. axis direction per point: the direction the surface normals around it all lie across;
 3. direction groups: the dominant directions, found greedily;
 4. line instances: in each group DBSCAN on the offset across the direction separates parallel
-   bars, gaps along it separate collinear ones, and a cross-section wider than one bar splits a
-   lap splice from its main bar;
+   bars, gaps along it separate collinear ones, and where a cross-section is twice a bar wide the
+   bar's own circle takes its points and leaves the lap splice beside it;
 5. bends: line instances whose axes meet at an angle near their ends are one bar (ties, chairs);
-6. the rest (crossings, bends) takes its nearest labelled neighbour's instance; clusters too
-   small to be a bar, and points far from every line, are outliers (instance 0).
+6. the rest (contacts, crossings, bends) goes to the line whose fitted cylinder it lies on, or
+   else takes its nearest labelled neighbour's instance; clusters too small to be a bar, and
+   points far from every line, are outliers (instance 0).
 Work is on one point per voxel; every point takes its voxel's label.
 """
 
@@ -21,9 +22,12 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
-from sklearn.cluster import DBSCAN, KMeans
+from sklearn.cluster import DBSCAN
 
+from .diameter import fit_circle_lsq
 from .planes import ransac_plane
+
+SPLICE_BAND_M = 0.0015
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,7 @@ class SegmentOptions:
     join_angle_deg: float = 25.0
     join_axis_gap_m: float = 0.006  # crossing bars' axes are at least two radii apart; a bend's meet
     join_end_gap_m: float = 0.15  # from a line's end to where it meets the next: the bend's tangent length
+    cylinder_band_m: float = 0.002  # a left point within this of a line's fitted cylinder is that line's
     assign_radius_m: float = 0.006
     assign_reach_m: float = 0.04  # how far labels grow into what the lines left: past a crossing's ball
     seed: int = 0
@@ -98,6 +103,8 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
     voxel_line = np.zeros(len(rep), np.int32)
     for line in lines:
         voxel_line[line.voxels] = line.id
+    cylinders = _cylinders(rep, lines)
+    voxel_line = _claim_by_cylinder(rep, voxel_line, candidates, cylinders, options.cylinder_band_m)
     voxel_line = _assign_rest(rep, voxel_line, candidates, options.assign_radius_m, options.assign_reach_m)
     bar_of_line = np.zeros(len(lines) + 1, np.int32)
     for line in lines:
@@ -108,8 +115,17 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
         line.bar = int(renumbered[line.bar])
     lap("assign")
     score_of = _scores(voxel_bar, candidates, tubularity)
-    return Segmentation(instance=voxel_bar[voxel_of], line=voxel_line[voxel_of], lines=lines,
+    point_line = _refine_contacts(points, voxel_line[voxel_of], [c for c in cylinders if c.line.bar > 0])
+    lap("contacts")
+    return Segmentation(instance=_bars_of(point_line, lines), line=point_line, lines=lines,
                         scores=score_of, ground=ground[voxel_of], seconds=seconds)
+
+
+def _bars_of(point_line: np.ndarray, lines: list[LineInstance]) -> np.ndarray:
+    table = np.zeros(max([line.id for line in lines], default=0) + 1, np.int32)
+    for line in lines:
+        table[line.id] = line.bar
+    return table[point_line]
 
 
 def voxels(points: np.ndarray, size: float) -> tuple[np.ndarray, np.ndarray]:
@@ -254,8 +270,9 @@ def _split_along(rep, cluster, direction, gap) -> list[np.ndarray]:
 
 def _split_splice(rep, piece, direction, options: SegmentOptions) -> list[np.ndarray]:
     """Two touching parallel bars (a lap splice beside its bar) make a cross-section about twice
-    as wide as one bar over the lap: split that stretch in two and give the part in line with
-    the single-bar stretch to the bar."""
+    as wide as one bar over the lap.  The bar's circle is fitted where it is alone, the splice's
+    on the points clearly off it, and each point of the wide stretch goes to the nearer circle.
+    (k-means on the two touching circles put a fifth of the splice into the bar.)"""
     u, v = _perpendicular_basis(direction)
     across = np.column_stack([rep[piece] @ u, rep[piece] @ v])
     t = rep[piece] @ direction
@@ -273,11 +290,14 @@ def _split_splice(rep, piece, direction, options: SegmentOptions) -> list[np.nda
     if len(wide_windows) < 2 or len(single_windows) < 2:
         return [piece]
     wide = np.isin(window, wide_windows)
-    halves = KMeans(2, n_init=3, random_state=options.seed).fit(across[wide])
-    single_centre = across[np.isin(window, single_windows)].mean(0)
-    bar_half = int(np.argmin(np.linalg.norm(halves.cluster_centers_ - single_centre, axis=1)))
-    is_splice = np.zeros(len(piece), bool)
-    is_splice[np.nonzero(wide)[0]] = halves.labels_ != bar_half
+    bar = fit_circle_lsq(across[np.isin(window, single_windows)])
+    off_bar = np.abs(np.linalg.norm(across - bar.centre, axis=1) - bar.radius_m)
+    clearly_other = wide & (off_bar > SPLICE_BAND_M + 0.3 * bar.radius_m)
+    if clearly_other.sum() < 10:
+        return [piece]
+    splice = fit_circle_lsq(across[clearly_other])
+    off_splice = np.abs(np.linalg.norm(across - splice.centre, axis=1) - splice.radius_m)
+    is_splice = wide & (off_splice < off_bar)
     return [piece[~is_splice], piece[is_splice]]
 
 
@@ -336,6 +356,72 @@ def _near_end(line: LineInstance, point: np.ndarray, gap: float) -> bool:
 
 
 # ---------------------------------------------------------------- the rest
+
+@dataclass(frozen=True)
+class _Cylinder:
+    line: LineInstance
+    u: np.ndarray
+    v: np.ndarray
+    centre: np.ndarray  # in (u, v) from the line's origin
+    radius: float
+
+    def residual(self, points: np.ndarray) -> np.ndarray:
+        """Distance to the cylinder's surface; inf beyond the line's ends."""
+        offset = points - self.line.origin
+        t = offset @ self.line.direction
+        radial = np.linalg.norm(np.column_stack([offset @ self.u, offset @ self.v]) - self.centre, axis=1)
+        within = (t > self.line.extent[0] - 0.002) & (t < self.line.extent[1] + 0.002)
+        return np.where(within, np.abs(radial - self.radius), np.inf)
+
+    def box(self, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        ends = self.line.ends
+        reach = self.radius + np.linalg.norm(self.centre) + margin
+        return ends.min(0) - reach, ends.max(0) + reach
+
+
+def _cylinders(rep, lines: list[LineInstance]) -> list[_Cylinder]:
+    out = []
+    for line in lines:
+        u, v = _perpendicular_basis(line.direction)
+        own = rep[line.voxels[:: max(1, len(line.voxels) // 2000)]] - line.origin
+        circle = fit_circle_lsq(np.column_stack([own @ u, own @ v]))
+        out.append(_Cylinder(line, u, v, circle.centre, circle.radius_m))
+    return out
+
+
+def _claim_by_cylinder(rep, voxel_line, candidates, cylinders: list[_Cylinder], band: float) -> np.ndarray:
+    """Points a line left where another bar touches it (a lap splice, a crossing) lie on its
+    cylinder: each goes to the line whose fitted cylinder it is nearest, within ``band``.
+    Growing labels from neighbours instead hands the contact zone to whichever bar is nearer."""
+    out = voxel_line.copy()
+    rest = candidates[out[candidates] == 0]
+    best = np.full(len(rest), band)
+    for cylinder in cylinders:
+        residual = cylinder.residual(rep[rest])
+        nearer = residual < best
+        out[rest[nearer]] = cylinder.line.id
+        best[nearer] = residual[nearer]
+    return out
+
+
+def _refine_contacts(points, point_line, cylinders: list[_Cylinder], margin: float = 0.005) -> np.ndarray:
+    """Per point, not per voxel: where two bars touch, a voxel holds both; each of its points goes
+    to the line whose cylinder it lies nearer."""
+    out = point_line.copy()
+    best = np.full(len(points), np.inf)
+    for cylinder in cylinders:
+        own = np.nonzero(point_line == cylinder.line.id)[0]
+        best[own] = cylinder.residual(points[own])
+    for cylinder in cylinders:
+        low, high = cylinder.box(margin)
+        near = np.nonzero((point_line > 0) & (point_line != cylinder.line.id)
+                          & np.all((points >= low) & (points <= high), axis=1))[0]
+        residual = cylinder.residual(points[near])
+        nearer = residual < best[near]
+        out[near[nearer]] = cylinder.line.id
+        best[near[nearer]] = residual[nearer]
+    return out
+
 
 def _assign_rest(rep, voxel_line, candidates, radius, reach) -> np.ndarray:
     """Grow the line instances over the points they left (crossings, bends), one ring of
