@@ -406,11 +406,11 @@ def cmd_segment(args) -> int:
 
     from .core import segment
 
+    if args.out.suffix != ".npz":
+        raise UserError(f"'{args.out}' must end in .npz", field="--out")
     data = _points_of(args.sample, "--sample")
     result = segment.segment(_xyz(data))
     ids = np.array(sorted(result.scores), dtype=np.int64)
-    if args.out.suffix != ".npz":
-        raise UserError(f"'{args.out}' must end in .npz", field="--out")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_name(f".{args.out.stem}.tmp.npz")
     np.savez_compressed(tmp, instance=result.instance.astype(np.int64), line=result.line.astype(np.int64),

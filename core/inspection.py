@@ -95,17 +95,21 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
 
     models = bar_models(design)
     points = np.asarray(points, dtype=float)
-    report_progress("registration", 0.05)
-    points, registration = _register(points, models, register)
-    lap("registration")
-    report_progress("segmentation", 0.2)
-    seg = segment.segment(points)
-    lap("segmentation")
+    if register not in ("auto", "always", "never"):
+        raise UserError(f"{register!r} is not allowed; allowed: auto, always, never", field="--register")
     chosen = _candidates(design, candidates)
+    report_progress("segmentation", 0.05)
+    seg = segment.segment(points)  # a rigid motion changes no label: segment once, in the scan's frame
+    lap("segmentation")
+    report_progress("registration", 0.25)
+    points, registration = _register(points, seg.instance > 0, models, register)
+    lap("registration")
+    order = np.argsort(seg.line, kind="stable")
+    bounds = np.searchsorted(seg.line[order], np.arange(len(seg.lines) + 2))
     lines = []
     for k, line in enumerate(seg.lines):
-        report_progress("diameters", 0.4 + 0.4 * k / max(1, len(seg.lines)))
-        measured = _measure_line(line.id, points[seg.line == line.id], chosen)
+        report_progress("diameters", 0.4 + 0.5 * k / max(1, len(seg.lines)))
+        measured = _measure_line(line.id, points[order[bounds[line.id]:bounds[line.id + 1]]], chosen)
         if measured is not None:
             lines.append(measured)
     lap("diameters")
@@ -142,17 +146,15 @@ def _point_status(point_line: np.ndarray, lines: list[MeasuredLine], issues: lis
 
 # ---------------------------------------------------------------- registration
 
-def _register(points: np.ndarray, models, mode: str) -> tuple[np.ndarray, dict]:
+def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tuple[np.ndarray, dict]:
     from .ground_truth import BarDistance, sample_surface
 
-    if mode not in ("auto", "always", "never"):
-        raise UserError(f"{mode!r} is not allowed; allowed: auto, always, never", field="--register")
     sample = points[np.random.default_rng(0).choice(len(points), min(len(points), 20_000), replace=False)]
     near = float((np.abs(BarDistance(models).query(sample, exact_within=IN_FRAME_M)[1]) < IN_FRAME_M).mean())
     if mode == "never" or (mode == "auto" and near >= IN_FRAME_SHARE):
         return points, {"registered": False, "share_on_design_bars": round(near, 4)}
     surface = sample_surface(models, density_per_m2=2e5, rng=np.random.default_rng(0)).points
-    rebar = points[segment.segment(points).instance > 0]
+    rebar = points[on_rebar]
     if len(rebar) < 100:
         raise UserError("the scan holds too few rebar points to register it to the design", field="--scan")
     rng = np.random.default_rng(0)
