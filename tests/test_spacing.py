@@ -1,0 +1,44 @@
+"""Spacing between centre lines and which bars are neighbours (core/spacing.py)."""
+
+import numpy as np
+
+from rebar_synth.core.spacing import Piece, bar_spacings, mean_spacing, spacing
+
+
+def _vertical(owner, x, y, length=1.0):
+    return Piece(owner, np.array([x, y, 0.0]), np.array([x, y, length]))
+
+
+def test_spacing_is_the_mean_distance_over_the_overlap_and_none_when_apart():
+    a = Piece(1, np.array([0.0, 0, 0]), np.array([1.0, 0, 0]))
+    tilted = Piece(2, np.array([0.0, 0.10, 0]), np.array([1.0, 0.12, 0]))  # 0.10 to 0.12 m away
+    assert abs(spacing(a, tilted) - 0.11) < 1e-4
+    assert spacing(a, Piece(3, np.array([0.0, 0, 0]), np.array([0.0, 1.0, 0]))) is None  # crossing
+    assert spacing(a, Piece(4, np.array([2.0, 0.1, 0]), np.array([3.0, 0.1, 0]))) is None  # no overlap
+
+
+def test_a_row_pairs_each_bar_with_the_next_only():
+    row = [_vertical(i, 0.15 * i, 0.0) for i in range(1, 6)]
+    pairs = bar_spacings(row)
+    assert sorted(pairs) == [(i, i + 1) for i in range(1, 5)]
+    assert all(abs(v - 0.15) < 1e-9 for v in pairs.values())
+
+
+def test_a_column_perimeter_pairs_along_the_faces_not_across_corners_or_the_core():
+    # 3 bars per side of a 0.3 m square: 8 bars, 8 face spacings of 0.15 m
+    corners = [(0, 0), (0.15, 0), (0.3, 0), (0.3, 0.15), (0.3, 0.3), (0.15, 0.3), (0, 0.3), (0, 0.15)]
+    pieces = [_vertical(i + 1, x, y) for i, (x, y) in enumerate(corners)]
+    pairs = bar_spacings(pieces)
+    assert len(pairs) == 8 and all(abs(v - 0.15) < 1e-9 for v in pairs.values())
+    assert (1, 3) not in pairs and (2, 6) not in pairs
+
+
+def test_ties_are_spaced_by_their_matching_sides():
+    def tie(owner, z):
+        c = [(0, 0), (0.4, 0), (0.4, 0.4), (0, 0.4)]
+        return [Piece(owner, np.array([*c[k], z]), np.array([*c[(k + 1) % 4], z])) for k in range(4)]
+
+    pieces = tie(1, 0.05) + tie(2, 0.20) + tie(3, 0.35)
+    pairs = bar_spacings(pieces)
+    assert set(pairs) == {(1, 2), (2, 3)} and all(abs(v - 0.15) < 1e-9 for v in pairs.values())
+    assert abs(mean_spacing(tie(1, 0.05), tie(2, 0.20)) - 0.15) < 1e-9  # front to front, not front to back
