@@ -80,6 +80,9 @@ MALFORMED = [
     ("AprilTag without a place", _set("markers", [{"id": 0, "size_m": 0.08}]), "markers[0].center_m"),
     ("unknown tag family", _set("markers", [{"family": "16h5", "id": 0, "size_m": 0.08, "center_m": [0, 0, 0]}]),
      "markers[0].family"),
+    ("defects not a list", _set("defects", {"type": "shift"}), "defects:"),
+    ("unknown recorded defect", _set("defects", [{"type": "bend", "bar": 1}]), "defects[0].type"),
+    ("recorded defect without a bar", _set("defects", [{"type": "missing"}]), "defects[0].bar"),
 ]
 
 
