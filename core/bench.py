@@ -122,9 +122,17 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         from .bench_inspection import inspect_report, run_inspect_suite
 
         sections["inspect"] = inspect_report(run_inspect_suite())
+    if blender is None:
+        blender = _blender_version()
     body = "".join(f"\n<!-- section:{name} -->{sections[name]}<!-- /section:{name} -->\n"
                    for name in SUITES if name in sections)
     out.write_text(header(command, blender or "?", [n for n in SUITES if n in suites]) + body, encoding="utf-8")
+
+
+def _blender_version() -> str:
+    import bpy
+
+    return bpy.app.version_string
 
 
 def _kept_sections(out: Path) -> dict[str, str]:
