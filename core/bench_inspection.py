@@ -78,7 +78,27 @@ def _spacing_errors(rows) -> dict:
     error = np.array([s["error_mm"] for s in items])
     relative = np.abs(error) / np.array([s["design_mm"] for s in items]) * 100
     return {"n": len(items), "me": float(error.mean()), "mae": float(np.abs(error).mean()), "mre": float(relative.mean()),
-            "measured_share": len(items) / sum(len(r["report"]["spacings"]) for r in rows)}
+            "designed": sum(len(r["report"]["spacings"]) for r in rows)}
+
+
+def _targets(rows: list[dict]) -> list[str]:
+    """The issue's targets, judged on the depth-mode clouds (what the cameras see, with MVS-like errors)."""
+    out = ["", "| target (depth mode, per layout) | measured | met |", "|---|---|---|"]
+    for layout in ("slab", "column"):
+        group = [r for r in rows if r["layout"] == layout and r["mode"] == "depth"]
+        if not group:
+            continue
+        sp = _spacing_errors(group)
+        large, _ = _diameter_accuracy(group, 25.0, 33.0)
+        small, _ = _diameter_accuracy(group, 9.0, 13.0)
+        for name, value, goal, unit in (("spacing MAE <= 1.0 mm", sp.get("mae"), 1.0, "mm"),
+                                        ("diameter accuracy D25-D32 >= 98 %", large, 98.0, "%"),
+                                        ("diameter accuracy D10-D13 >= 90 %", small, 90.0, "%")):
+            if value is None:
+                continue
+            met = value <= goal if unit == "mm" else value >= goal
+            out.append(f"| {layout}: {name} | {value:.2f} {unit} | {'yes' if met else 'no'} |")
+    return out
 
 
 def inspect_report(rows: list[dict]) -> str:
@@ -104,11 +124,12 @@ def inspect_report(rows: list[dict]) -> str:
         spacing_cell = (f"{sp['me']:.2f} / {sp['mae']:.2f} mm / {sp['mre']:.2f} %" if sp["n"] else "-")
         lines.append(
             f"| {layout} | {mode} | {len(group)} | {int(np.mean([r['points'] for r in group])):,} | {spacing_cell} | "
-            f"{sp.get('measured_share', 0):.0%} of {sp['n'] if sp['n'] else 0} | "
+            f"{sp['n']} of {sp.get('designed', 0)} | "
             + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
             + (f"{small:.1f} % ({n_small})" if small is not None else "-") + " | "
             f"{mean('ap50'):.1f} | {mean('ap_coco'):.1f} | {mean('precision50'):.1f} / {mean('recall50'):.1f} | "
             f"{np.mean([r['sample_s'] for r in group]):.0f} / {secs('segmentation'):.1f} / {secs('diameters'):.1f} |")
+    lines += _targets(rows)
     lines += ["", "Beside the papers: inspection paper (real column, SfM): spacing ME 0.06 mm, MAE 1.61 mm, MRE 0.98 %; "
               "diameter accuracy D25-D32 95.5 %, D10-D13 77.8 % (rebar level); segmentation precision > 90 %, recall "
               "> 97 %. Synthetic-data paper: OneFormer3D 99.4 mAP on synthetic, 92.1 on real scans. Targets of this "
