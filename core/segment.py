@@ -36,7 +36,7 @@ class SegmentOptions:
     voxel_m: float = 0.004
     normal_voxel_m: float = 0.002  # normals from about 12 neighbours, a patch of about 4 mm
     axis_ball_m: float = 0.015  # the normals in this ball give the axis: well inside 50 mm between crossings
-    min_tubularity: float = 0.8
+    min_tubularity: float = 0.7  # measured on depth slabs: 0.8 leaves far, noisy thin bars out; 0.6 joins crossings
     group_angle_deg: float = 12.0
     offset_eps_m: float = 0.006  # DBSCAN radius across the direction: under the clearance of bars
     along_gap_m: float = 0.10  # a hole this long along a line starts another bar
