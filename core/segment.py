@@ -107,10 +107,7 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
     cylinders = _cylinders(rep, lines)
     voxel_line = _claim_by_cylinder(rep, voxel_line, candidates, cylinders, options.cylinder_band_m)
     voxel_line = _assign_rest(rep, voxel_line, candidates, options.assign_radius_m, options.assign_reach_m)
-    bar_of_line = np.zeros(len(lines) + 1, np.int32)
-    for line in lines:
-        bar_of_line[line.id] = line.bar
-    voxel_bar, renumbered = _drop_small(bar_of_line[voxel_line], options.min_points)
+    voxel_bar, renumbered = _drop_small(_bars_of(voxel_line, lines), options.min_points)
     voxel_line[voxel_bar == 0] = 0
     for line in lines:
         line.bar = int(renumbered[line.bar])
