@@ -14,7 +14,6 @@ the measured standard size must be the designed one.
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass
 from typing import Callable
 
@@ -25,6 +24,7 @@ from . import rebar_tables, segment, spacing
 from .align import icp_refine, transform_points
 from .bar_geometry import polyline
 from .errors import UserError
+from .laps import Laps
 from .spec import bar_models
 
 TIE_ROLES = ("tie", "stirrup")
@@ -83,15 +83,8 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
             progress: Callable[[str, float], None] | None = None) -> Inspection:
     """The report of one scan against one design, and the status of each scan point."""
     tolerances.check()
-    seconds: dict[str, float] = {}
+    laps = Laps()
     report_progress = progress or (lambda what, share: None)
-    clock = time.perf_counter()
-
-    def lap(name):
-        nonlocal clock
-        now = time.perf_counter()
-        seconds[name] = round(now - clock, 3)
-        clock = now
 
     models = bar_models(design)
     points = np.asarray(points, dtype=float)
@@ -100,10 +93,10 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
     chosen = _candidates(design, candidates)
     report_progress("segmentation", 0.05)
     seg = segment.segment(points)  # a rigid motion changes no label: segment once, in the scan's frame
-    lap("segmentation")
+    laps.lap("segmentation")
     report_progress("registration", 0.25)
     points, registration = _register(points, seg.instance > 0, models, register)
-    lap("registration")
+    laps.lap("registration")
     order = np.argsort(seg.line, kind="stable")
     bounds = np.searchsorted(seg.line[order], np.arange(len(seg.lines) + 2))
     lines = []
@@ -112,11 +105,11 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
         measured = _measure_line(line.id, points[order[bounds[line.id]:bounds[line.id + 1]]], chosen)
         if measured is not None:
             lines.append(measured)
-    lap("diameters")
+    laps.lap("diameters")
     _match(lines, models, tolerances.match_distance_m)
     bars = _bar_results(models, lines)
     spacings = _spacing_results(models, lines, tolerances)
-    lap("comparison")
+    laps.lap("comparison")
     report_progress("report", 0.95)
     issues = _issues(bars, spacings)
     report = {
@@ -129,7 +122,7 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
         "spacings": spacings,
         "lines": [_line_record(line) for line in lines],
         "issues": issues,
-        "seconds": seconds | {"segmentation_stages": seg.seconds},
+        "seconds": laps.seconds | {"segmentation_stages": seg.seconds},
     }
     return Inspection(report, _point_status(seg.line, lines, issues))
 

@@ -15,7 +15,6 @@ Work is on one point per voxel; every point takes its voxel's label.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +24,7 @@ from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
 from .diameter import fit_circle_lsq
+from .laps import Laps
 from .planes import ransac_plane
 
 SPLICE_BAND_M = 0.0015
@@ -79,28 +79,21 @@ class Segmentation:
 
 
 def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> Segmentation:
-    seconds: dict[str, float] = {}
-    clock = time.perf_counter()
-
-    def lap(name):
-        nonlocal clock
-        now = time.perf_counter()
-        seconds[name] = round(now - clock, 3)
-        clock = now
+    laps = Laps()
 
     points = np.asarray(points, dtype=float)
     first, voxel_of = voxels(points, options.voxel_m)
     rep = points[first]
     ground = _ground(rep, options)
-    lap("ground")
+    laps.lap("ground")
     candidates = np.nonzero(~ground)[0]
     directions, tubularity = _line_directions(rep[candidates], options)
-    lap("directions")
+    laps.lap("directions")
     line_like = tubularity >= options.min_tubularity
     lines = _line_instances(rep, candidates[line_like], directions[line_like], options)
-    lap("lines")
+    laps.lap("lines")
     _join_bends(lines, options)
-    lap("bends")
+    laps.lap("bends")
     voxel_line = np.zeros(len(rep), np.int32)
     for line in lines:
         voxel_line[line.voxels] = line.id
@@ -111,12 +104,12 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
     voxel_line[voxel_bar == 0] = 0
     for line in lines:
         line.bar = int(renumbered[line.bar])
-    lap("assign")
+    laps.lap("assign")
     score_of = _scores(voxel_bar, candidates, tubularity)
     point_line = _refine_contacts(points, voxel_line[voxel_of], [c for c in cylinders if c.line.bar > 0])
-    lap("contacts")
+    laps.lap("contacts")
     return Segmentation(instance=_bars_of(point_line, lines), line=point_line, lines=lines,
-                        scores=score_of, ground=ground[voxel_of], seconds=seconds)
+                        scores=score_of, ground=ground[voxel_of], seconds=laps.seconds)
 
 
 def _bars_of(point_line: np.ndarray, lines: list[LineInstance]) -> np.ndarray:

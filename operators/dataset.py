@@ -77,7 +77,7 @@ class REBAR_OT_generate_dataset(bpy.types.Operator):
             settings.dataset_status = "cancelled: finished samples are kept; run again to resume"
             return {"CANCELLED"}
         if self.process.returncode not in (0, 1):  # 1: some samples failed, recorded in dataset.json
-            message = (self.process.stderr.read().strip().splitlines() or ["failed"])[-1]
+            message = last_error_line(self.process)
             settings.dataset_status = f"Error: {message}"
             self.report({"ERROR"}, message)
             return {"CANCELLED"}
@@ -85,11 +85,19 @@ class REBAR_OT_generate_dataset(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def cancel_dataset() -> None:
-    process = _RUNNING.get("process")
+def interrupt(process) -> None:
+    """Stop a background CLI run as Ctrl-C would: the commands clean up on it (Windows has no
+    SIGINT for a child: terminate)."""
     if process is not None and process.poll() is None:
-        # The dataset command cleans up on Ctrl-C (Windows has no SIGINT for a child: terminate).
         process.send_signal(signal.SIGINT) if os.name != "nt" else process.terminate()
+
+
+def last_error_line(process) -> str:
+    return (process.stderr.read().strip().splitlines() or ["failed"])[-1]
+
+
+def cancel_dataset() -> None:
+    interrupt(_RUNNING.get("process"))
 
 
 class REBAR_OT_cancel_dataset(bpy.types.Operator):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import tempfile
@@ -12,6 +11,7 @@ from pathlib import Path
 import bpy
 
 from ..core.errors import UserError
+from .dataset import interrupt, last_error_line
 
 _RUNNING: dict = {}
 
@@ -80,7 +80,7 @@ class REBAR_OT_inspect_scan(bpy.types.Operator):
             settings.inspect_status = "cancelled: nothing was written"
             return {"CANCELLED"}
         if self.process.returncode != 0:
-            message = (self.process.stderr.read().strip().splitlines() or ["failed"])[-1]
+            message = last_error_line(self.process)
             settings.inspect_status = f"Error: {message}"
             self.report({"ERROR"}, message)
             return {"CANCELLED"}
@@ -93,9 +93,7 @@ class REBAR_OT_inspect_scan(bpy.types.Operator):
 
 
 def cancel_inspection() -> None:
-    process = _RUNNING.get("process")
-    if process is not None and process.poll() is None:
-        process.send_signal(signal.SIGINT) if os.name != "nt" else process.terminate()
+    interrupt(_RUNNING.get("process"))
 
 
 class REBAR_OT_cancel_inspection(bpy.types.Operator):
