@@ -212,6 +212,9 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
 def _crop(points, colors, n_true, bars, margin):
     """Keep the surroundings within ``margin`` of the bars; the first ``n_true`` (true samples) stay."""
     low, high = cam.bar_bounds(bars)
+    rest = points[n_true:]
+    if len(rest) and np.all(rest.min(0) >= low - margin) and np.all(rest.max(0) <= high + margin):
+        return points, colors, n_true  # all inside already (mesh mode's ground is drawn there): no copies
     inside = np.all((points >= low - margin) & (points <= high + margin), axis=1)
     inside[:n_true] = True
     return points[inside], colors[inside], n_true

@@ -7,6 +7,8 @@ modelled ribs stand out of that surface.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +18,7 @@ from .bar_geometry import Arc, Line, unit
 from .spec import ROLES, BarModel
 
 CHUNK_M = 0.1  # longest piece of centreline one exact distance covers
+GRID_REACH_M = 0.5  # the fast query's coarse grid ends this far past the steel; beyond, chunk centres decide
 
 
 @dataclass
@@ -181,6 +184,8 @@ class BarDistance:
             owner.append(np.full(len(pts[-1]), c))
         return np.concatenate(pts), np.concatenate(owner)
 
+    BLOCK = 200_000  # points per block: numpy's temporaries stay small, and blocks run side by side
+
     def query(self, points: np.ndarray, signed: bool = False, workers: int = -1,
               exact_within: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(bar id per point, distance to the nearest bar surface in meters; negative inside if ``signed``).
@@ -189,12 +194,26 @@ class BarDistance:
         bar get the distance to the chunk a coarse grid finds nearest (beyond the grid: the nearer
         of the chunks with the two nearest centres) instead: a little too far at worst, possibly
         naming a neighbouring bar, and much faster (labels need exactness only near their threshold).
+        Large queries run in blocks on ``workers`` threads (-1: one per core): numpy's array
+        arithmetic releases the GIL, so the blocks really do run in parallel.
         """
         points = np.asarray(points, dtype=float)
+        grid = None
+        if exact_within is not None and len(points):  # one grid over the query, shared by the threads
+            grid = self._coarse_grid(self._largest_radius + exact_within + self.spacing, points)
+        threads = (os.cpu_count() or 1) if workers == -1 else max(1, workers)
+        if len(points) <= self.BLOCK or threads == 1:
+            return self._query_block(points, signed, workers, grid)
+        blocks = [points[start:start + self.BLOCK] for start in range(0, len(points), self.BLOCK)]
+        with ThreadPoolExecutor(threads) as pool:
+            answers = list(pool.map(lambda block: self._query_block(block, signed, 1, grid), blocks))
+        return np.concatenate([a[0] for a in answers]), np.concatenate([a[1] for a in answers])
+
+    def _query_block(self, points, signed, workers, grid):
         key, rho, chunk = np.full(len(points), np.inf), np.empty(len(points)), np.zeros(len(points), dtype=np.int64)
         todo = np.arange(len(points))
-        if exact_within is not None:
-            near, guess = self._near_and_far_guess(points, self._largest_radius + exact_within + self.spacing)
+        if grid is not None:
+            near, guess = self._near_and_far_guess(points, grid)
             far = np.nonzero(~near & (guess >= 0))[0]
             if len(far):
                 chunk[far] = guess[far]
@@ -222,20 +241,41 @@ class BarDistance:
             key[todo], rho[todo], chunk[todo] = self._against_every_chunk(points[todo])
         return self._finish(points, key, rho, chunk, signed)
 
-    def _near_and_far_guess(self, points, radius: float):
-        """Which points are within ``radius`` of a centreline sample (a few beyond too), and for
-        the others the chunk of the nearest sample-holding cell of a coarse grid.
+    @staticmethod
+    def _near_and_far_guess(points, grid):
+        """Which points are within the grid's radius of a centreline sample (a few beyond too), and
+        for the others the chunk of the nearest sample-holding cell.
 
         One array lookup per point, where a KD-tree query would chase the many points far from
         steel across the tree; the guessed chunk is off by at most a cell diagonal.
         """
+        low, cell, near_grid, owner_of_nearest = grid
+        shape = np.array(near_grid.shape)
+        cells = np.floor((points - low) / cell).astype(np.int64)
+        inside = np.all((cells >= 0) & (cells < shape), axis=1)
+        index = tuple(np.clip(cells, 0, shape - 1).T)
+        near = np.zeros(len(points), dtype=bool)
+        near[inside] = near_grid[index][inside]
+        guess = owner_of_nearest[index]
+        guess[~inside] = -1  # beyond the grid: no guess
+        return near, guess
+
+    def _coarse_grid(self, radius: float, points: np.ndarray):
+        """(origin, cell size, cells within ``radius`` of a sample, chunk of each cell's nearest sample cell),
+        over the samples and the points, but not more than GRID_REACH_M past the samples.
+
+        Cells of half the radius: the distance transform over them costs a few hundredths of a second.
+        """
         from scipy import ndimage
 
-        cell = max(radius / 4, 0.004)
+        cell = max(radius / 2, 0.004)
         grow = int(np.ceil(radius / cell)) + 1  # a gap of (grow - 1) cells is at least radius
         samples = self.tree.data
         low = samples.min(0) - (grow + 1) * cell
-        shape = np.floor((samples.max(0) + (grow + 1) * cell - low) / cell).astype(int) + 1
+        high = samples.max(0) + (grow + 1) * cell
+        low = np.maximum(np.minimum(low, points.min(0)), low - GRID_REACH_M)
+        high = np.minimum(np.maximum(high, points.max(0)), high + GRID_REACH_M)
+        shape = np.floor((high - low) / cell).astype(int) + 1
         occupied = np.zeros(shape, dtype=bool)
         owner = np.zeros(shape, dtype=np.int32)
         sample_cells = tuple(np.floor((samples - low) / cell).astype(int).T)
@@ -243,14 +283,7 @@ class BarDistance:
         owner[sample_cells] = self.sample_chunk
         near_grid = ndimage.binary_dilation(occupied, structure=np.ones((3, 3, 3), dtype=bool), iterations=grow)
         nearest_cell = ndimage.distance_transform_edt(~occupied, return_distances=False, return_indices=True)
-        cells = np.floor((points - low) / cell).astype(np.int64)
-        inside = np.all((cells >= 0) & (cells < shape), axis=1)
-        index = tuple(np.clip(cells, 0, shape - 1).T)
-        near = np.zeros(len(points), dtype=bool)
-        near[inside] = near_grid[index][inside]
-        guess = owner[tuple(nearest_cell[(k,) + index] for k in range(3))]
-        guess[~inside] = -1  # beyond the grid: no guess
-        return near, guess
+        return low, cell, near_grid, owner[tuple(nearest_cell)]
 
     def _nearest_chunks(self, points, workers, k: int = 16):
         n, k = len(points), min(k, len(self.kind))

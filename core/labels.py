@@ -32,8 +32,8 @@ def bake(points: np.ndarray, bar_distance: BarDistance, threshold_m: float = DEF
     """Analytic labels: the nearest bar within the threshold, else ground (near z = ground_z) or unlabelled.
 
     Distances are exact up to EXACT_MARGIN_M past the threshold; beyond, they are never too short
-    and mostly exact (measured: median 0, 99th percentile 7 mm, at worst a few cm too long), and no
-    label depends on them (``BarDistance.query(exact_within=...)``).
+    and mostly exact (measured on the default slab: median 0, 99th percentile 1.3 mm, at worst 18 mm
+    too long), and no label depends on them (``BarDistance.query(exact_within=...)``).
     """
     ids, distance = bar_distance.query(points, exact_within=threshold_m + EXACT_MARGIN_M)
     rebar = distance <= threshold_m

@@ -34,7 +34,7 @@ def write(path: Path, data: np.ndarray) -> None:
     header.append("end_header")
     with open(path, "wb") as f:
         f.write(("\n".join(header) + "\n").encode("ascii"))
-        f.write(data.tobytes())
+        f.write(memoryview(np.ascontiguousarray(data)).cast("B"))
 
 
 def read(path: Path) -> np.ndarray:
