@@ -16,6 +16,7 @@ metrics.json with status ``failed`` and the reason, and no labelled points.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import resource
 import sys
@@ -45,6 +46,7 @@ GRAIN_RATIO = 4.2 / 7.0  # the drawn grain in pixels at the default GSD over the
 DEFAULT_APRILTAG_MM = 80.0
 APRILTAG_GAP_M = 0.02  # between the bars' bounds and the tag card
 APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
+DEPTH_VIEW_STREAM = 2  # sub-stream of "reconstruction" per depth view (1: the true-surface samples)
 GT_SPACING_M = 1.5e-3  # true-surface samples for the paper's nearest-neighbour labels and gt_points.ply
 
 
@@ -280,16 +282,25 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
 def _write_masks(spec, data, stage_dir, names, intrinsics):
     import cv2
 
+    from concurrent.futures import ThreadPoolExecutor
+
     role_of = {bar["id"]: bar["role"] for bar in spec["bars"]}
     (stage_dir / "masks").mkdir()
-    images, anns = [], []
-    for k, (view, name) in enumerate(zip(data, names)):
-        mask_name = f"masks/{Path(name).stem}.png"
-        cv2.imwrite(str(stage_dir / mask_name), view.instance.astype(np.uint16))
-        images.append({"id": k + 1, "file_name": name, "width": intrinsics.width, "height": intrinsics.height,
-                       "mask": mask_name})
-        anns.extend(coco.annotations(view.instance, k + 1, role_of, len(anns) + 1))
-    (stage_dir / "coco.json").write_text(json.dumps(coco.document(images, anns)) + "\n", encoding="utf-8")
+
+    def one_view(k):  # OpenCV's PNG writer and contours release the GIL: views run side by side
+        mask_name = f"masks/{Path(names[k]).stem}.png"
+        cv2.imwrite(str(stage_dir / mask_name), data[k].instance.astype(np.uint16))
+        image = {"id": k + 1, "file_name": names[k], "width": intrinsics.width, "height": intrinsics.height,
+                 "mask": mask_name}
+        return image, coco.annotations(data[k].instance, k + 1, role_of, 1)
+
+    with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        views = list(pool.map(one_view, range(len(data))))
+    anns = [ann for _, view_anns in views for ann in view_anns]
+    for number, ann in enumerate(anns, start=1):
+        ann["id"] = number
+    (stage_dir / "coco.json").write_text(json.dumps(coco.document([v[0] for v in views], anns)) + "\n",
+                                         encoding="utf-8")
 
 
 @dataclass
@@ -317,16 +328,27 @@ def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth, captur
 
 
 def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
-    """What the cameras see, degraded view by view, merged on a GSD-sized voxel grid."""
-    rng = stream(spec["seed"], "reconstruction")
-    all_points, all_colors = [], []
-    for k, (pose, view) in enumerate(zip(poses, rendered["data"])):
-        got = view_points(view.depth, view.cos_incidence, intrinsics, pose, options.depth_model, rng)
-        all_points.append(got.points)
-        all_colors.append(_colors_at(rendered["images"], k, got.pixels, spec, view.instance))
-    points, colors = np.concatenate(all_points), np.concatenate(all_colors)
+    """What the cameras see, degraded view by view (each with its own random stream, the views
+    side by side on every core), merged on a GSD-sized voxel grid."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    low, high = cam.bar_bounds(bars)
+    low, high = low - options.crop_margin_m, high + options.crop_margin_m
+
+    def one_view(k):  # cropped as the merged cloud will be, so nothing is merged only to be dropped
+        view = rendered["data"][k]
+        got = view_points(view.depth, view.cos_incidence, intrinsics, poses[k], options.depth_model,
+                          stream(spec["seed"], "reconstruction", DEPTH_VIEW_STREAM, k))
+        inside = np.all((got.points >= low) & (got.points <= high), axis=1)
+        # Single precision, as points.ply stores them: half the bytes to merge, and labels baked on
+        # exactly the coordinates written.
+        return (got.points[inside].astype(np.float32),
+                _colors_at(rendered["images"], k, got.pixels[inside], spec, view.instance))
+
+    with ThreadPoolExecutor(os.cpu_count() or 1) as pool:
+        views = list(pool.map(one_view, range(len(poses))))
     voxel = spec["geometry"]["target_gsd_mm"] / 1000
-    return (*merge(points, colors, voxel), 0)
+    return (*merge([v[0] for v in views], [v[1] for v in views], voxel), 0)
 
 
 def _bar_palette(spec) -> np.ndarray:

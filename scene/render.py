@@ -184,8 +184,9 @@ class DataPass:
 def render_data_pass(scene, cameras, folder: Path, progress: Callable[[int], None] | None = None) -> list[DataPass]:
     """Per view: exact bar ids, z-depth and incidence at every pixel centre."""
     saved = (scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces, scene.cycles.filter_width,
-             scene.render.film_transparent, scene.view_layers[0].material_override)
+             scene.cycles.use_light_tree, scene.render.film_transparent, scene.view_layers[0].material_override)
     scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces = 1, False, 0
+    scene.cycles.use_light_tree = False  # nothing is lit in this pass; building the tree was a fifth of its time
     scene.cycles.filter_width = 0.01
     scene.render.film_transparent = True
     scene.view_layers[0].material_override = _data_material()
@@ -197,7 +198,7 @@ def render_data_pass(scene, cameras, folder: Path, progress: Callable[[int], Non
         paths = _render_each(scene, cameras, folder, ".exr", progress)
     finally:
         (scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces, scene.cycles.filter_width,
-         scene.render.film_transparent, scene.view_layers[0].material_override) = saved
+         scene.cycles.use_light_tree, scene.render.film_transparent, scene.view_layers[0].material_override) = saved
     return [_read_data_exr(path) for path in paths]
 
 
