@@ -165,13 +165,19 @@ def _scene_arguments(parser) -> None:
 
 def _capture_arguments(parser) -> None:
     from .core.cameras import SAMPLERS
-    from .core.render_presets import PRESETS
+    from .core.render_presets import NAMES
     from .pipeline import MODES
 
-    parser.add_argument("--mode", default="depth", choices=MODES, help="reconstruction mode (default: depth)")
-    parser.add_argument("--views", type=int, default=48, help="camera views (default 48, the paper's 48-79)")
-    parser.add_argument("--resolution", default="640x480", help="WxH in pixels (default 640x480)")
-    parser.add_argument("--preset", default="draft", choices=tuple(PRESETS), help="render preset (default: draft)")
+    from .core.capture_quality import QUALITIES
+
+    parser.add_argument("--quality", choices=tuple(QUALITIES),
+                        help="fast (depth, 24 views, no beauty images), balanced (depth, 48 views, images) or "
+                             "faithful (sfm-mvs, 48 views); the options below override it")
+    parser.add_argument("--mode", choices=MODES, help="reconstruction mode (default: depth)")
+    parser.add_argument("--views", type=int, help="camera views (default 48, the paper's 48-79)")
+    parser.add_argument("--resolution", help="WxH in pixels (default 640x480)")
+    parser.add_argument("--preset", choices=NAMES,
+                        help="render preset (default auto: draft, or standard where ribs are modelled)")
     parser.add_argument("--sampler", default="orbit", choices=SAMPLERS, help="camera sampler (default: orbit)")
     parser.add_argument("--distance", help="camera distance in m, NEAR-FAR or one value "
                                            "(default: 0.6-0.8, columns 0.3-0.5)")
@@ -220,8 +226,13 @@ def _distance(text: str | None) -> tuple[float, float] | None:
 def sample_options(args):
     from .pipeline import SampleOptions
 
+    from .core import capture_quality
     from .core.sfm import SfmOptions
     from .photogrammetry import PhotogrammetryOptions
+
+    chosen = capture_quality.resolve(args.quality, {name: getattr(args, name) for name in capture_quality.DEFAULTS})
+    for name, value in chosen.items():  # resolved once, so a dataset forwards the very same settings
+        setattr(args, name, value)
 
     photogrammetry = PhotogrammetryOptions(pose_source=args.pose_source,
                                            sfm=SfmOptions(matcher=args.matcher, mapper=args.mapper),

@@ -32,7 +32,7 @@ import numpy as np
 from .core import cameras as cam, camera_files, coco, defects, labels as labels_mod, ply, render_presets
 from .core.depth_model import DepthErrorModel, merge, view_points
 from .core.errors import UserError
-from .core.ground_truth import BarDistance, sample_surface
+from .core.ground_truth import BarDistance, rib_tolerance, sample_surface
 from .core.output import staged_folder
 from .core.rng import stream
 from .core.spec import DEFAULT_GSD_MM, bar_models, dumps
@@ -55,7 +55,7 @@ class SampleOptions:
     mode: str = "depth"
     views: int = 48
     resolution: tuple = (640, 480)
-    preset: str = "draft"
+    preset: str = "auto"  # a render preset, or auto: from the level of detail (render_presets.resolve)
     sampler: str = "orbit"
     distance_m: tuple | None = None
     images: bool | None = None  # beauty renders; default: all modes but mesh
@@ -84,7 +84,7 @@ class SampleOptions:
                             field="--min-registered")
         if self.apriltag_mm is not None and not 10.0 <= self.apriltag_mm <= 2000.0:
             raise UserError(f"{self.apriltag_mm:g} is not allowed; allowed: 10 to 2000 mm", field="--apriltag-mm")
-        render_presets.preset(self.preset)
+        render_presets.check(self.preset)
         self.photogrammetry.check()
         return self
 
@@ -129,6 +129,9 @@ def prepare_spec(spec: dict, options: SampleOptions) -> dict:
                        "resolution": list(options.resolution), "preset": options.preset,
                        "intrinsics": intrinsics.to_dict(), "mode": options.mode}
     spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
+    ribs = rib_tolerance(bar_models(spec), spec["geometry"]["level_of_detail"],
+                         spec["geometry"]["target_gsd_mm"] / 1000)
+    spec["capture"]["preset"] = render_presets.resolve(options.preset, ribs_modelled=ribs > 0)
     _ground_texture_for_capture(spec, settings, intrinsics)
     _place_apriltag(spec, options)
     return spec
@@ -262,7 +265,7 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
         bpy.ops.wm.read_factory_settings(use_empty=True)
     build.build(spec, assets_dir=EXTENSION_DIR / "assets")
     scene = bpy.context.scene
-    device = render.configure(scene, intrinsics, render_presets.preset(options.preset), spec["seed"])
+    device = render.configure(scene, intrinsics, render_presets.preset(spec["capture"]["preset"]), spec["seed"])
     cameras = render.place_cameras(scene, intrinsics, poses)
     tick = (lambda what: (lambda k: progress(f"{what} {k}/{len(poses)}"))) if progress else (lambda what: None)
     images = []
@@ -425,8 +428,6 @@ def _failed_metrics(spec, options, stages, rendered, failure: ReconstructionFail
 
 
 def _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance) -> dict:
-    from .core.ground_truth import rib_tolerance
-
     rebar = (baked.instance > 0) | (nn > 0)
     agreement = float((baked.instance == nn).mean()) if len(nn) else None
     return {

@@ -60,7 +60,8 @@ class RebarSynthSettings(bpy.types.PropertyGroup):
     distance_far_m: FloatProperty(name="Farthest", min=0.05, max=50.0, default=0.8, unit="LENGTH")
     resolution_x: IntProperty(name="Width", min=16, max=8192, default=640, subtype="PIXEL")
     resolution_y: IntProperty(name="Height", min=16, max=8192, default=480, subtype="PIXEL")
-    preset: EnumProperty(name="Render Preset", items=[
+    preset: EnumProperty(name="Render Preset", default="auto", items=[
+        ("auto", "Auto", "Draft, or Standard where the level of detail models ribs"),
         ("draft", "Draft", "8 samples, fast denoiser"), ("standard", "Standard", "16 samples, denoised"),
         ("final", "Final", "64 samples, denoised, 8 bounces")])
     render_dir: StringProperty(name="Render Folder", subtype="DIR_PATH", default="//renders/")

@@ -27,6 +27,25 @@ PRESETS = {
 }
 
 
+AUTO = "auto"
+NAMES = (AUTO, *PRESETS)
+
+
+def check(name: str) -> str:
+    if name not in NAMES:
+        raise UserError(f"{name!r} is not a render preset; allowed: {', '.join(NAMES)}", field="--preset")
+    return name
+
+
+def resolve(name: str, ribs_modelled: bool) -> str:
+    """``auto`` follows the level of detail: draft for nominal cylinders; standard once ribs are
+    geometry, since their shading is detail at the pixel scale that the draft denoiser smooths away."""
+    check(name)
+    if name != AUTO:
+        return name
+    return "standard" if ribs_modelled else "draft"
+
+
 def preset(name: str) -> RenderPreset:
     if name not in PRESETS:
         raise UserError(f"{name!r} is not a render preset; allowed: {', '.join(PRESETS)}", field="--preset")

@@ -40,6 +40,7 @@ class REBAR_OT_sample_cameras(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
+        from ..core.ground_truth import rib_tolerance
         from ..scene import render
 
         settings = context.scene.rebar_synth
@@ -49,8 +50,11 @@ class REBAR_OT_sample_cameras(bpy.types.Operator):
             settings.capture_status = f"Error: {exc}"
             self.report({"ERROR"}, str(exc))
             return {"CANCELLED"}
-        seed = json.loads(context.scene["rebar_synth_spec"])["seed"]
-        render.configure(context.scene, intrinsics, render_presets.preset(settings.preset), seed)
+        spec = json.loads(context.scene["rebar_synth_spec"])
+        geometry = spec["geometry"]
+        ribs = rib_tolerance(bar_models(spec), geometry["level_of_detail"], geometry["target_gsd_mm"] / 1000)
+        chosen = render_presets.resolve(settings.preset, ribs_modelled=ribs > 0)
+        render.configure(context.scene, intrinsics, render_presets.preset(chosen), spec["seed"])
         render.place_cameras(context.scene, intrinsics, poses)
         settings.capture_status = f"{len(poses)} cameras placed ({settings.sampler})"
         return {"FINISHED"}
