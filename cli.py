@@ -135,12 +135,22 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--all", action="store_true", help="list every problem, one per line")
 
     bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
-    bench.add_argument("--out", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md")
+    bench.add_argument("--out", type=Path, help="the report (default BENCHMARKS.md); with --suite tradeoffs, "
+                                                 "the folder of its runs, CSVs, charts and tradeoffs.md "
+                                                 "(default benchmarks/tradeoffs)")
+    bench.add_argument("--benchmarks", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md",
+                       help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect"), default="all",
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "tradeoffs"),
+                       default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
                             "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
-                            "inspect: segmentation, diameters and spacings against the truth")
+                            "inspect: segmentation, diameters and spacings against the truth; tradeoffs: speed "
+                            "against accuracy over modes, presets, views and levels of detail (not in all)")
+    size = bench.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_const", const="quick", dest="size",
+                      help="tradeoffs on the small scene, under 15 minutes on 2 cores")
+    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid (default full)")
     return parser
 
 
@@ -532,10 +542,19 @@ def cmd_validate(args) -> int:
 def cmd_bench(args) -> int:
     from .core import bench
 
-    suites = bench.SUITES if args.suite == "all" else (args.suite,)
-    bench.run(args.out, repeats=args.repeats, command=" ".join(["python -m rebar_synth"] + sys.argv[1:]),
-              suites=suites)
-    print(f"wrote {args.out}")
+    suites = bench.ALL if args.suite == "all" else (args.suite,)
+    if args.size and args.suite != "tradeoffs":
+        raise UserError("--quick and --size apply to --suite tradeoffs", field="--size")
+    command = " ".join(["python -m rebar_synth"] + sys.argv[1:])
+    if args.suite == "tradeoffs":
+        folder = args.out or EXTENSION_DIR / "benchmarks" / "tradeoffs"
+        bench.run(args.benchmarks, command=command, suites=suites, tradeoffs_dir=folder,
+                  tradeoffs_size=args.size or "full")
+        print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
+        return 0
+    out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
+    bench.run(out, repeats=args.repeats, command=command, suites=suites)
+    print(f"wrote {out}")
     return 0
 
 

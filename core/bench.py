@@ -85,10 +85,12 @@ def run_sample_suite() -> list[dict]:
     return rows
 
 
-SUITES = ("build", "sample", "sfm", "sweep", "inspect")
+SUITES = ("build", "sample", "sfm", "sweep", "inspect", "tradeoffs")
+ALL = SUITES[:-1]  # `--suite all`: the trade-off grid is its own, longer run
 
 
-def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=SUITES) -> None:
+def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
+        tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full") -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     phone_gsd_mm = gsd_m(0.7, PHONE_FOCAL_PX_AT_1024) * 1000
     sections = _kept_sections(out)
@@ -122,11 +124,28 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         from .bench_inspection import inspect_report, run_inspect_suite
 
         sections["inspect"] = inspect_report(run_inspect_suite())
+    if "tradeoffs" in suites:
+        sections["tradeoffs"] = tradeoffs_section(out, tradeoffs_dir, tradeoffs_size)
     if blender is None:
         blender = _blender_version()
     body = "".join(f"\n<!-- section:{name} -->{sections[name]}<!-- /section:{name} -->\n"
                    for name in SUITES if name in sections)
     out.write_text(header(command, blender or "?", [n for n in SUITES if n in suites]) + body, encoding="utf-8")
+
+
+def tradeoffs_section(benchmarks: Path, folder: Path, size: str) -> str:
+    """Run the trade-off suite into ``folder``; its report, charts linked from BENCHMARKS.md's folder."""
+    import os
+
+    from ..tradeoffs import run_suite
+
+    run_suite(folder, size)
+    text = (folder / "tradeoffs.md").read_text(encoding="utf-8")
+    prefix = Path(os.path.relpath(folder, benchmarks.resolve().parent)).as_posix()
+    text = text.replace("](", f"]({prefix}/").replace("# Speed against accuracy", "## Speed against accuracy", 1)
+    body = "\n".join("#" + line if line.startswith("## ") and not line.startswith("## Speed") else line
+                     for line in text.splitlines())
+    return "\n" + body.replace("beside this file", f"in {prefix}/") + "\n"
 
 
 def _blender_version() -> str:

@@ -29,7 +29,7 @@ def _package() -> str:
 
 
 def run_inspect_suite() -> list[dict]:
-    from . import instance_metrics, ply, spec as spec_mod
+    from . import ply, spec as spec_mod
     from .inspection import inspect
 
     rows = []
@@ -48,11 +48,13 @@ def run_inspect_suite() -> list[dict]:
         result = inspect(design, xyz)
         report = result.report
         rows.append({"layout": layout, "mode": mode, "seed": seed, "points": len(xyz), "sample_s": sample_s,
-                     "report": report, "segmentation": _segmentation_ap(data, xyz, instance_metrics)})
+                     "report": report, "segmentation": segmentation_ap(data, xyz)})
     return rows
 
 
-def _segmentation_ap(data, xyz, instance_metrics) -> dict:
+def segmentation_ap(data, xyz) -> dict:
+    """The baseline segmenter's AP against a sample's labels, all bars as one class."""
+    from . import instance_metrics
     from .segment import segment
 
     result = segment(xyz)
@@ -62,16 +64,17 @@ def _segmentation_ap(data, xyz, instance_metrics) -> dict:
                                      instance_metrics.PRODUCT_CLASSES)["all"]
 
 
-def _diameter_accuracy(rows, low_mm, high_mm) -> tuple[float | None, int]:
+def diameter_accuracy(rows, low_mm, high_mm, method: str = "hough") -> tuple[float | None, int]:
+    """Share (%) of inspected bars sized low..high mm whose class (``hough`` or ``lsq``) is the design's."""
     from .rebar_tables import bar_size
     from .inspection import same_size
 
-    hits = [same_size(b["measured"]["hough"], b["designation"]) for r in rows for b in r["report"]["bars"]
+    hits = [same_size(b["measured"][method], b["designation"]) for r in rows for b in r["report"]["bars"]
             if b["measured"] and b["status"] != "not_inspected" and low_mm <= bar_size(b["designation"]).diameter_mm <= high_mm]
     return (100 * float(np.mean(hits)) if hits else None), len(hits)
 
 
-def _spacing_errors(rows) -> dict:
+def spacing_errors(rows) -> dict:
     items = [s for r in rows for s in r["report"]["spacings"] if s["measured_mm"] is not None]
     if not items:
         return {"n": 0}
@@ -88,9 +91,9 @@ def _targets(rows: list[dict]) -> list[str]:
         group = [r for r in rows if r["layout"] == layout and r["mode"] == "depth"]
         if not group:
             continue
-        sp = _spacing_errors(group)
-        large, _ = _diameter_accuracy(group, 25.0, 33.0)
-        small, _ = _diameter_accuracy(group, 9.0, 13.0)
+        sp = spacing_errors(group)
+        large, _ = diameter_accuracy(group, 25.0, 33.0)
+        small, _ = diameter_accuracy(group, 9.0, 13.0)
         for name, value, goal, unit in (("spacing MAE <= 1.0 mm", sp.get("mae"), 1.0, "mm"),
                                         ("diameter accuracy D25-D32 >= 98 %", large, 98.0, "%"),
                                         ("diameter accuracy D10-D13 >= 90 %", small, 90.0, "%")):
@@ -115,9 +118,9 @@ def inspect_report(rows: list[dict]) -> str:
         group = [r for r in rows if r["layout"] == layout and r["mode"] == mode]
         if not group:
             continue
-        sp = _spacing_errors(group)
-        large, n_large = _diameter_accuracy(group, 25.0, 33.0)
-        small, n_small = _diameter_accuracy(group, 9.0, 13.0)
+        sp = spacing_errors(group)
+        large, n_large = diameter_accuracy(group, 25.0, 33.0)
+        small, n_small = diameter_accuracy(group, 9.0, 13.0)
         seg = [r["segmentation"] for r in group]
         mean = lambda key: float(np.mean([s[key] for s in seg if s[key] is not None]))
         secs = lambda key: float(np.mean([r["report"]["seconds"][key] for r in group]))

@@ -33,7 +33,10 @@ MIN_PIECE_M = 0.05
 RUN_TURN_DEG = 5.0
 SAME_SIZE_MM = 1.0  # JIS D29 (28.6) and CNS D29 (28.7) are one size
 MATCH_STATION_M = 0.02
-IN_FRAME_SHARE = 0.1  # of the scan's points within IN_FRAME_M of a design bar: no registration needed
+# Of the points the segmenter calls rebar, this share within IN_FRAME_M of a design bar: the scan is in
+# the design's frame already.  Rebar points, not all points: a photogrammetric scan is mostly ground.
+IN_FRAME_SHARE = 0.5
+MIN_REGISTRATION_POINTS = 100
 IN_FRAME_M = 0.005
 
 
@@ -142,14 +145,18 @@ def _point_status(point_line: np.ndarray, lines: list[MeasuredLine], issues: lis
 def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tuple[np.ndarray, dict]:
     from .ground_truth import BarDistance, sample_surface
 
-    sample = points[np.random.default_rng(0).choice(len(points), min(len(points), 20_000), replace=False)]
-    near = float((np.abs(BarDistance(models).query(sample, exact_within=IN_FRAME_M)[1]) < IN_FRAME_M).mean())
-    if mode == "never" or (mode == "auto" and near >= IN_FRAME_SHARE):
-        return points, {"registered": False, "share_on_design_bars": round(near, 4)}
-    surface = sample_surface(models, density_per_m2=2e5, rng=np.random.default_rng(0)).points
     rebar = points[on_rebar]
-    if len(rebar) < 100:
+    enough = len(rebar) >= MIN_REGISTRATION_POINTS
+    judged = rebar if enough else points
+    sample = judged[np.random.default_rng(0).choice(len(judged), min(len(judged), 20_000), replace=False)]
+    near = float((np.abs(BarDistance(models).query(sample, exact_within=IN_FRAME_M)[1]) < IN_FRAME_M).mean())
+    if mode == "never" or (mode == "auto" and (near >= IN_FRAME_SHARE or not enough)):
+        # auto with too little steel to register on: inspect as it is, and the report says so
+        return points, {"registered": False, "rebar_share_on_design_bars": round(near, 4),
+                        "rebar_points": int(len(rebar))}
+    if not enough:
         raise UserError("the scan holds too few rebar points to register it to the design", field="--scan")
+    surface = sample_surface(models, density_per_m2=2e5, rng=np.random.default_rng(0)).points
     rng = np.random.default_rng(0)
     probe = rebar[rng.choice(len(rebar), min(len(rebar), 4000), replace=False)]
     scored = []
@@ -160,7 +167,7 @@ def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tu
     fine = rebar[rng.choice(len(rebar), min(len(rebar), 40_000), replace=False)]
     matrix = _icp(fine, surface, matrix, (0.02, 0.008, 0.004))
     return transform_points(matrix, points), {
-        "registered": True, "share_on_design_bars": round(near, 4),
+        "registered": True, "rebar_share_on_design_bars": round(near, 4),
         "coarse_rmse_mm": round(_rmse(transform_points(start, fine), surface) * 1000, 2),
         "fine_rmse_mm": round(_rmse(transform_points(matrix, fine), surface) * 1000, 2),
         "scan_to_design": np.round(matrix, 9).tolist()}
