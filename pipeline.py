@@ -283,9 +283,9 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
 
 
 def _write_masks(spec, data, stage_dir, names, intrinsics):
-    import cv2
-
     from concurrent.futures import ThreadPoolExecutor
+
+    import cv2
 
     role_of = {bar["id"]: bar["role"] for bar in spec["bars"]}
     (stage_dir / "masks").mkdir()

@@ -78,12 +78,12 @@ SIZES = {
         _sfm(8),
         _sfm(4, group="stability"),
     ), (0,), (0.0, 1.0), (1.0,)),
-    # --quick: the small scene, about 12 minutes on 2 cores.
+    # --quick: the small scene, about 10 minutes on 2 cores.
     "quick": Size(_SMALL_SCENE, _SMALL_PARAMS, (
         Run("mesh-v12", "reconstruction", "mesh", 12),
         Run("depth-v12", "reconstruction", "depth", 12),
-        Run("depth-v24", "reconstruction", "depth", 24),
-        _sfm(8), _sfm(12), _sfm(24), _sfm(12, preset="standard"), _sfm(12, pose_source="known"),
+        Run("depth-v24", "reconstruction", "depth", 24), Run("depth-v48", "reconstruction", "depth", 48),
+        _sfm(8), _sfm(12), _sfm(24), _sfm(48), _sfm(12, preset="standard"), _sfm(12, pose_source="known"),
         _sfm(12, group="lod", lod="coarse", preset="draft"), _sfm(12, group="lod", lod="full", preset="draft"),
         _sfm(4, group="stability"), _sfm(12, group="stability", ground="none", tag="-no-ground"),
     ), (0,), (0.0, 0.5, 1.0, 2.0), (1.0, 0.25)),
@@ -98,15 +98,15 @@ SIZES = {
     ), (0, 1), (0.0, 0.5, 1.0, 2.0), (1.0, 0.25)),
 }
 
-RUN_COLUMNS = ("run", "id", "seed", "group", "mode", "pose_source", "preset", "views", "lod", "ground", "gsd_mm", "status",
-               "reason", "render_s", "reconstruction_s", "labels_s", "total_s", "peak_rss_mb", "points",
+RUN_COLUMNS = ("run", "id", "seed", "group", "mode", "pose_source", "preset", "views", "lod", "ground", "gsd_mm",
+               "status", "reason", "render_s", "reconstruction_s", "labels_s", "total_s", "peak_rss_mb", "points",
                "registration_ratio", "camera_rmse_mm", "accuracy_median_mm", "completeness_bars_pct",
                "label_agreement_pct", "ap50", "ap", "spacing_mae_mm", "spacings_measured", "diameter_hough_pct",
                "diameter_lsq_pct", "inspection_error")
 INSPECTION_COLUMNS = ("run", "noise_mm", "keep_share", "points", "diameter_hough_pct", "diameter_lsq_pct",
                       "spacing_mae_mm", "spacings_measured", "seconds", "inspection_error")
 LOD_COLUMNS = ("run", "level", "gsd_mm", "detail_chosen", "vertices", "build_cold_s", "build_warm_s")
-COMPLETENESS_TOLERANCE_M = 0.002  # as the photogrammetry quality metrics (ETH3D's 2 cm, scaled to rebar)
+COMPLETENESS_TOLERANCE_M = 0.002  # the tolerance of the samples' own completeness (core/quality.py)
 
 
 def run_suite(out: Path, size_name: str = "full", show_progress: bool = True) -> dict:
@@ -255,18 +255,19 @@ def _lod_rows(size: Size, rows: list[dict]) -> list[dict]:
     """Vertices and build time per level, at the capture's GSD (the runs' own target)."""
     from .core.bench import _measure
 
-    gsd_mm = _capture_gsd_mm(size, rows)
+    gsd_mm = _capture_gsd_mm(rows)
     out = []
     for level in ("auto", "plain", "coarse", "full"):
         result = _measure({"layout": "slab", "params": size.layout_params, "level": level, "gsd_mm": gsd_mm,
                            "repeats": 2})
-        out.append({"run": f"build-{level}", "level": level, "gsd_mm": gsd_mm, "detail_chosen": "/".join(result["levels"]),
+        out.append({"run": f"build-{level}", "level": level, "gsd_mm": gsd_mm,
+                    "detail_chosen": "/".join(result["levels"]),
                     "vertices": result["vertices"], "build_cold_s": _round(result["cold_s"], 3),
                     "build_warm_s": _round(result["warm_s"], 3)})
     return out
 
 
-def _capture_gsd_mm(size: Size, rows: list[dict]) -> float:
+def _capture_gsd_mm(rows: list[dict]) -> float:
     finished = [r for r in rows if r.get("gsd_mm") is not None]
     if not finished:
         raise UserError("no run of the suite finished; see the errors in runs.csv", field="bench")

@@ -19,9 +19,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-CONFIGS = [("slab", "mesh"), ("column", "mesh"), ("slab", "depth"), ("column", "depth")]
+CONFIGS = [("slab", "mesh"), ("column", "mesh"), ("slab", "depth"), ("column", "depth"), ("slab", "sfm-mvs")]
 SEEDS = (0, 1)
+SEEDS_OF = {"sfm-mvs": (0,)}  # ten minutes a sample on 2 cores
 SCENE = {"slab": [], "column": ["--param", "height_m=1.2"]}
+# Inspection reads points only: depth renders no beauty images (they colour the points, nothing more).
+MODE_ARGS = {"mesh": [], "depth": ["--no-images"], "sfm-mvs": []}
 
 
 def _package() -> str:
@@ -33,12 +36,15 @@ def run_inspect_suite() -> list[dict]:
     from .inspection import inspect
 
     rows = []
-    jobs = [(layout, mode, seed) for layout, mode in CONFIGS for seed in SEEDS]
+    jobs = [(layout, mode, seed) for layout, mode in CONFIGS for seed in SEEDS_OF.get(mode, SEEDS)]
     for layout, mode, seed in tqdm(jobs, desc="bench inspect", unit="sample", disable=None):
         with tempfile.TemporaryDirectory() as tmp:
             started = time.perf_counter()
             done = subprocess.run([sys.executable, "-m", _package(), "sample", "--layout", layout, "--seed", str(seed),
-                                   "--mode", mode, *SCENE[layout], "--out", f"{tmp}/s"], capture_output=True, text=True)
+                                   "--mode", mode, *MODE_ARGS[mode], *SCENE[layout], "--out", f"{tmp}/s"],
+                                  capture_output=True, text=True)
+            if done.returncode == 3:  # a failed reconstruction: nothing to inspect (its reason is in metrics.json)
+                continue
             if done.returncode != 0:
                 raise RuntimeError(f"bench sample failed: {done.stderr.strip().splitlines()[-1:]}")
             sample_s = time.perf_counter() - started
@@ -106,7 +112,8 @@ def _targets(rows: list[dict]) -> list[str]:
 
 def inspect_report(rows: list[dict]) -> str:
     lines = ["", "## Inspection: baseline segmenter, diameters and spacings against the truth", "",
-             f"`sample --layout L --seed S --mode M` (column: `--param height_m=1.2`), seeds {', '.join(map(str, SEEDS))}, "
+             f"`sample --layout L --seed S --mode M` (column: `--param height_m=1.2`; depth: `--no-images`), seeds "
+             f"{', '.join(map(str, SEEDS))} (sfm-mvs: {', '.join(map(str, SEEDS_OF['sfm-mvs']))}), "
              "then `inspect` with the sample's own spec as the design (no defects: every spacing and diameter has "
              "a known true value). Diameter accuracy is at the bar level (majority of the Hough classes of the "
              "bar's lines) over the bars found; spacing errors over every measured design spacing. Segmentation: "
@@ -122,7 +129,7 @@ def inspect_report(rows: list[dict]) -> str:
         large, n_large = diameter_accuracy(group, 25.0, 33.0)
         small, n_small = diameter_accuracy(group, 9.0, 13.0)
         seg = [r["segmentation"] for r in group]
-        mean = lambda key: float(np.mean([s[key] for s in seg if s[key] is not None]))
+        mean = lambda key: float(np.mean([s[key] if s[key] is not None else 0.0 for s in seg]))
         secs = lambda key: float(np.mean([r["report"]["seconds"][key] for r in group]))
         spacing_cell = (f"{sp['me']:.2f} / {sp['mae']:.2f} mm / {sp['mre']:.2f} %" if sp["n"] else "-")
         lines.append(

@@ -29,7 +29,8 @@ def pareto(rows: list[dict], cost: str, benefit: str) -> set[str]:
 
 def _captures(rows: list[dict]) -> list[dict]:
     """The configurations that model a capture: ``mesh`` is the truth itself, on every front by construction."""
-    return [r for r in rows if r.get("status") == "ok" and r["mode"] != "mesh" and r["group"] in ("reconstruction", "lod")]
+    return [r for r in rows
+            if r.get("status") == "ok" and r["mode"] != "mesh" and r["group"] in ("reconstruction", "lod")]
 
 
 def recommendations(rows: list[dict]) -> dict:
@@ -205,7 +206,8 @@ def report(size_name: str, rows: list[dict], inspection: list[dict], lod: list[d
     columns = [("run", "run"), ("mode", "mode"), ("pose", "pose_source"), ("preset", "preset"), ("views", "views"),
                ("status", "status"), ("total s", "total_s"), ("render s", "render_s"),
                ("reconstruction s", "reconstruction_s"), ("labels s", "labels_s"), ("peak MB", "peak_rss_mb"),
-               ("points", "points"), ("accuracy mm", "accuracy_median_mm"), ("bar completeness %", "completeness_bars_pct"),
+               ("points", "points"), ("accuracy mm", "accuracy_median_mm"),
+               ("bar completeness %", "completeness_bars_pct"),
                ("label agreement %", "label_agreement_pct"), ("AP50", "ap50"), ("AP", "ap"),
                ("spacing MAE mm", "spacing_mae_mm"), ("Hough %", "diameter_hough_pct"), ("LSQ %", "diameter_lsq_pct")]
     out += _table(columns, [r for r in rows if r["group"] == "reconstruction"],
@@ -220,11 +222,20 @@ def report(size_name: str, rows: list[dict], inspection: list[dict], lod: list[d
                        f"AP50 {_cell(r['ap50'])}).")
     else:
         out.append("- No capture finished: nothing to recommend.")
-    out += ["", "The `--quality` presets of `sample` and `dataset` (core/capture_quality.py):", "",
-            "| quality | mode | views | resolution | render preset | beauty images |", "|---|---|---|---|---|---|"]
+    out += ["", "The `--quality` presets of `sample` and `dataset` (core/capture_quality.py), each beside the run "
+            "of this grid with its mode and view count (this grid's scene and resolution).  `balanced` is `depth` "
+            "plus the beauty renders, whose cost is the `render s` of the `sfm-mvs` run with as many views.", "",
+            "| run | quality | mode | views | resolution | beauty images | total s | bar completeness % | AP50 | "
+            "on the front |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, q in QUALITIES.items():
         images = "no" if q["images"] is False else "yes"
-        out.append(f"| {name} | {q['mode']} | {q['views']} | {q['resolution']} | {q['preset']} | {images} |")
+        twin = next((r for r in rows if r["group"] == "reconstruction" and r["mode"] == q["mode"] and r["lod"] == "auto"
+                     and r["views"] == q["views"] and r["pose_source"] in ("", "gt-align")), None)
+        measured = ([twin["run"], name, q["mode"], str(q["views"]), q["resolution"], images, _cell(twin.get("total_s")),
+                     _cell(twin.get("completeness_bars_pct")), _cell(twin.get("ap50")),
+                     "yes" if twin["run"] in front else ""] if twin else
+                    ["-", name, q["mode"], str(q["views"]), q["resolution"], images, "-", "-", "-", ""])
+        out.append("| " + " | ".join(measured) + " |")
     out += ["", "## Stability: where SfM fails", "", "![stability](stability.png)", ""]
     stability = [r for r in rows if r["mode"] == "sfm-mvs" and (r["group"] == "stability" or r in _sfm_view_rows(rows))]
     out += _table([("run", "run"), ("views", "views"), ("ground", "ground"), ("status", "status"),
@@ -250,7 +261,8 @@ def report(size_name: str, rows: list[dict], inspection: list[dict], lod: list[d
             "The exact (`mesh`) cloud of the first seed, with Gaussian noise added to every coordinate and a "
             "random share of the points kept; the same inspection as `inspect`.", ""]
     out += _table([("run", "run"), ("noise mm", "noise_mm"), ("kept share", "keep_share"), ("points", "points"),
-                   ("Hough %", "diameter_hough_pct"), ("LSQ %", "diameter_lsq_pct"), ("spacing MAE mm", "spacing_mae_mm"),
+                   ("Hough %", "diameter_hough_pct"), ("LSQ %", "diameter_lsq_pct"),
+                   ("spacing MAE mm", "spacing_mae_mm"),
                    ("spacings measured", "spacings_measured"), ("seconds", "seconds")], inspection)
     return "\n".join(out) + "\n"
 

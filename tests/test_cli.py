@@ -130,3 +130,17 @@ def test_the_blender_entry_script_runs_the_same_command_line(tmp_path):
     assert result.returncode == 0, result.stderr
     assert len(_bars_in_blend(tmp_path / "o" / "scene.blend")) == len(
         json.loads((tmp_path / "o" / "spec.json").read_text())["bars"])
+
+
+@pytest.mark.parametrize("extra, expected", [
+    ([], {"mode": "depth", "views": 48, "resolution": (640, 480), "preset": "auto", "images": None}),
+    (["--quality", "fast"], {"mode": "depth", "views": 24, "images": False}),
+    (["--quality", "faithful", "--views", "12"], {"mode": "sfm-mvs", "views": 12, "images": True}),
+    (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": 48, "images": False}),
+])
+def test_quality_presets_fill_only_what_was_not_given(extra, expected):
+    from rebar_synth.cli import build_parser, sample_options
+
+    options = sample_options(build_parser().parse_args(["sample", "--out", "x", *extra]))
+    for name, value in expected.items():
+        assert getattr(options, name) == value, name

@@ -104,3 +104,15 @@ def test_the_automatic_level_never_models_sub_pixel_ribs_and_never_drops_three_p
                 assert not detail.ribs, (designation, rib_px)
             if rib_px >= 3.0:
                 assert detail.ribs, (designation, rib_px)
+
+
+@pytest.mark.parametrize("gsd_mm, expected", [(None, "draft"), (0.1, "standard")])
+def test_the_automatic_render_preset_follows_the_level_of_detail(gsd_mm, expected):
+    from rebar_synth.core import layouts
+    from rebar_synth.pipeline import SampleOptions, prepare_spec
+
+    spec = layouts.make_spec("slab", 0, {"bars_x": 3, "bars_y": 3})
+    prepared = prepare_spec(spec, SampleOptions(views=8, resolution=(320, 240), gsd_mm=gsd_mm).check())
+    assert prepared["capture"]["preset"] == expected  # 2 mm/px: nominal cylinders; 0.1 mm/px: ribs
+    forced = prepare_spec(spec, SampleOptions(views=8, resolution=(320, 240), gsd_mm=gsd_mm, preset="final").check())
+    assert forced["capture"]["preset"] == "final"
