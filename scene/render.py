@@ -64,6 +64,9 @@ def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPres
         scene.cycles.denoising_quality = chosen.denoise_quality
         scene.cycles.denoising_prefilter = "FAST" if chosen.denoise_quality == "FAST" else "ACCURATE"
     scene.cycles.max_bounces = chosen.max_bounces
+    # The world lights the scene, with at most one lamp (the sky's sun): the light tree has nothing to
+    # choose between and only costs (640x480 draft: 15.0 -> 14.1 s a view without it; the data pass: -20 %).
+    scene.cycles.use_light_tree = False
     scene.cycles.seed = seed % 2**31
     scene.view_settings.view_transform = "Standard"
     scene.view_settings.look = "None"
@@ -184,9 +187,8 @@ class DataPass:
 def render_data_pass(scene, cameras, folder: Path, progress: Callable[[int], None] | None = None) -> list[DataPass]:
     """Per view: exact bar ids, z-depth and incidence at every pixel centre."""
     saved = (scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces, scene.cycles.filter_width,
-             scene.cycles.use_light_tree, scene.render.film_transparent, scene.view_layers[0].material_override)
+             scene.render.film_transparent, scene.view_layers[0].material_override)
     scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces = 1, False, 0
-    scene.cycles.use_light_tree = False  # nothing is lit in this pass; building the tree was a fifth of its time
     scene.cycles.filter_width = 0.01
     scene.render.film_transparent = True
     scene.view_layers[0].material_override = _data_material()
@@ -198,7 +200,7 @@ def render_data_pass(scene, cameras, folder: Path, progress: Callable[[int], Non
         paths = _render_each(scene, cameras, folder, ".exr", progress)
     finally:
         (scene.cycles.samples, scene.cycles.use_denoising, scene.cycles.max_bounces, scene.cycles.filter_width,
-         scene.cycles.use_light_tree, scene.render.film_transparent, scene.view_layers[0].material_override) = saved
+         scene.render.film_transparent, scene.view_layers[0].material_override) = saved
     return [_read_data_exr(path) for path in paths]
 
 
