@@ -155,20 +155,39 @@ def _gray_uint8(image: np.ndarray) -> np.ndarray:
     return image
 
 
-def detect(image: np.ndarray, tag_id: int | None = None) -> dict[int, np.ndarray]:
+def _srgb_to_linear_table() -> np.ndarray:
+    code = np.arange(256) / 255.0
+    linear = np.where(code <= 0.04045, code / 12.92, ((code + 0.055) / 1.055) ** 2.4)
+    return (255.0 * linear).astype(np.float32)
+
+
+_SRGB_TO_LINEAR = _srgb_to_linear_table()
+
+
+def detect(image: np.ndarray, tag_id: int | None = None, srgb: bool = True) -> dict[int, np.ndarray]:
     """Tags in ``image``: id -> 4x2 corners (TL, TR, BR, BL) in our pixel convention, subpixel.
 
     OpenCV finds and decodes the markers; each corner is then re-measured as the
     intersection of the two outer-edge lines fitted to subpixel edge points, which
     uses the whole edge rather than a small window at the corner (see the
     measurements above ``_EDGE_BAND_CELLS``).
+
+    ``srgb``: the image's values are sRGB codes, as cameras and renderers write
+    them.  Edges blur in linear light (optics, the pixel filter), where a step's
+    profile is symmetric; in the gamma-encoded codes it leans to the dark side, so
+    every edge of the black square would be placed inside it and the tag measured
+    small (+1.15 % scale error on the 640x480 slab before the edges were located
+    in linear light).  ``False`` for images whose values are proportional to light.
     """
     gray = _gray_uint8(image)
-    corners, ids, _ = _detector().detectMarkers(gray)
+    light = _SRGB_TO_LINEAR[gray] if srgb else gray.astype(np.float32)
+    # Found and decoded in light too: the thin black border survives there (60 of 60 small sRGB
+    # views against 59 of 60 in the codes).
+    corners, ids, _ = _detector().detectMarkers(np.rint(light).astype(np.uint8) if srgb else gray)
     found: dict[int, np.ndarray] = {}
     if ids is None:
         return found
-    smooth = cv2.GaussianBlur(gray.astype(np.float32), (0, 0), _PRE_BLUR_PX)
+    smooth = cv2.GaussianBlur(light, (0, 0), _PRE_BLUR_PX)
     for quad, marker_id in zip(corners, ids.ravel()):
         if tag_id is not None and int(marker_id) != tag_id:
             continue
@@ -373,13 +392,13 @@ def _load(image) -> np.ndarray:
 
 
 def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: int, size_m: float,
-              min_views: int = 2, max_reprojection_px: float = 3.0) -> TagCalibration:
+              min_views: int = 2, max_reprojection_px: float = 3.0, srgb: bool = True) -> TagCalibration:
     """Scale of a reconstruction from tag ``tag_id`` (black square ``size_m``) seen in posed images.
 
     ``images`` are arrays or paths, one per pose in ``camera_to_world`` (the
     reconstruction's poses, any scale).  Views whose corners reproject worse than
     ``max_reprojection_px`` after a first triangulation are dropped (a bad pose
-    or detection) as long as ``min_views`` remain.  Raises ``UserError`` when the
+    or detection) as long as ``min_views`` remain.  ``srgb`` as in ``detect``.  Raises ``UserError`` when the
     tag is seen in fewer than ``min_views`` images.
     """
     if len(images) != len(camera_to_world):
@@ -392,7 +411,7 @@ def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: 
 
     indices, observations = [], []
     for index, (image, pose) in enumerate(zip(images, camera_to_world)):
-        corners = detect(_load(image), tag_id).get(tag_id)
+        corners = detect(_load(image), tag_id, srgb).get(tag_id)
         if corners is not None:
             indices.append(index)
             observations.append((np.asarray(pose, dtype=float), corners))

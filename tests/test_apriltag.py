@@ -60,8 +60,23 @@ def _background(rng: np.random.Generator, pixels: int = 1024) -> np.ndarray:
     return np.clip(150 + 25 * smooth, 60, 230).astype(np.float32)
 
 
-def render(pose: np.ndarray, rng: np.random.Generator, noise_sigma: float = 1.0) -> np.ndarray:
-    """uint8 320x240 view of the tag on a textured floor: linear warps at 2x, then area downsampling."""
+def _linear(code):
+    code = np.asarray(code, dtype=np.float32) / 255.0
+    return np.where(code <= 0.04045, code / 12.92, ((code + 0.055) / 1.055) ** 2.4)
+
+
+def _srgb(linear):
+    linear = np.clip(linear, 0.0, 1.0)
+    return 255.0 * np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+
+
+def render(pose: np.ndarray, rng: np.random.Generator, noise_sigma: float = 1.0, srgb: bool = True) -> np.ndarray:
+    """uint8 320x240 view of the tag on a textured floor: linear warps at 2x, then area downsampling.
+
+    As a camera or Cycles forms it: the textures' sRGB codes are light after decoding, the warps and
+    the pixel area average light, and the image is encoded to sRGB at the end (``srgb=False``: the
+    codes are averaged as they are, an image proportional to light)."""
+    decode, encode = (_linear, _srgb) if srgb else (lambda v: np.asarray(v, np.float32), lambda v: v)
     K2 = _intrinsics(SUPERSAMPLE)
     size = (WIDTH * SUPERSAMPLE, HEIGHT * SUPERSAMPLE)
     plane_to_image = _plane_to_image_opencv(K2, pose)
@@ -72,13 +87,14 @@ def render(pose: np.ndarray, rng: np.random.Generator, noise_sigma: float = 1.0)
         return cv2.warpPerspective(texture, texture_to_image, size, flags=cv2.INTER_LINEAR,
                                    borderMode=border, borderValue=0)
 
-    tag = apriltag.tag_image(TAG_ID, PIXELS_PER_CELL, QUIET).astype(np.float32)
+    tag = decode(apriltag.tag_image(TAG_ID, PIXELS_PER_CELL, QUIET)).astype(np.float32)
     tag_side = apriltag.texture_side_m(SIZE_M, QUIET)
-    floor = warp(_background(rng), BACKGROUND_M, (0.0, 0.0), 0.0, border=cv2.BORDER_REFLECT)
+    floor = warp(decode(_background(rng)).astype(np.float32), BACKGROUND_M, (0.0, 0.0), 0.0,
+                 border=cv2.BORDER_REFLECT)
     tag_view = warp(tag, tag_side, CENTER, YAW)
     coverage = warp(np.ones_like(tag), tag_side, CENTER, YAW)
     image = coverage * tag_view + (1.0 - coverage) * floor
-    image = cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)
+    image = encode(cv2.resize(image, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA))
     image += rng.normal(0.0, noise_sigma, image.shape)
     return np.clip(image + 0.5, 0, 255).astype(np.uint8)
 
@@ -207,3 +223,18 @@ def test_too_few_views_raise_a_user_error(scene):
         apriltag.calibrate([images[0], blank, blank], _intrinsics(), poses[:3], TAG_ID, SIZE_M)
     with pytest.raises(ValueError, match="at least 2 views"):
         apriltag.triangulate([(poses[0], true_corners_px(poses[0], _intrinsics()))], _intrinsics())
+
+
+def test_edges_are_located_in_light_not_in_gamma_encoded_codes(scene):
+    """On camera-like (sRGB) views, edges found in the codes sit inside the black square: the tag
+    measures small and the scale comes out high; decoding to light first removes that bias."""
+    poses, images = scene
+    in_light = apriltag.calibrate(images, _intrinsics(), poses, TAG_ID, SIZE_M).scale_error_pct(1.0)
+    in_codes = apriltag.calibrate(images, _intrinsics(), poses, TAG_ID, SIZE_M, srgb=False).scale_error_pct(1.0)
+    rng = np.random.default_rng(5)
+    linear_images = [render(pose, rng, srgb=False) for pose in poses]
+    on_linear = apriltag.calibrate(linear_images, _intrinsics(), poses, TAG_ID, SIZE_M, srgb=False).scale_error_pct(1.0)
+    print(f"scale error: sRGB views, edges in light {in_light:+.3f} %, in codes {in_codes:+.3f} %; "
+          f"linear views {on_linear:+.3f} %")
+    assert abs(in_light) < 0.25 and abs(on_linear) < 0.25
+    assert in_codes > abs(in_light) + 0.2
