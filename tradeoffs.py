@@ -253,12 +253,12 @@ def _inspection_rows(folder: Path, size: Size, show_progress: bool) -> list[dict
 
 def _lod_rows(size: Size, rows: list[dict]) -> list[dict]:
     """Vertices and build time per level, at the capture's GSD (the runs' own target)."""
-    from .core.bench import _measure
+    from .core.bench import measure_build
 
     gsd_mm = _capture_gsd_mm(rows)
     out = []
     for level in ("auto", "plain", "coarse", "full"):
-        result = _measure({"layout": "slab", "params": size.layout_params, "level": level, "gsd_mm": gsd_mm,
+        result = measure_build({"layout": "slab", "params": size.layout_params, "level": level, "gsd_mm": gsd_mm,
                            "repeats": 2})
         out.append({"run": f"build-{level}", "level": level, "gsd_mm": gsd_mm,
                     "detail_chosen": "/".join(result["levels"]),

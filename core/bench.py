@@ -47,7 +47,8 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores{memory}, {platform.system()} {platform.release()}, Python {platform.python_version()}"
 
 
-def _measure(config: dict) -> dict:
+def measure_build(config: dict) -> dict:
+    """Build time and vertices of one layout and level of detail, in a fresh Blender process (cold and warm)."""
     package = __package__.rsplit(".", 1)[0]
     done = subprocess.run([sys.executable, "-m", f"{package}.scene.bench_build", json.dumps(config)],
                           capture_output=True, text=True, check=True)
@@ -100,7 +101,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         rows = []
         for name, layout, params, level, gsd in tqdm(jobs, desc="bench", unit="config", disable=None):
             gsd_mm = phone_gsd_mm if gsd == "phone" else gsd
-            result = _measure({"layout": layout, "params": params, "level": level, "gsd_mm": gsd_mm,
+            result = measure_build({"layout": layout, "params": params, "level": level, "gsd_mm": gsd_mm,
                                "repeats": repeats})
             rows.append({"scene": name, "level": level, "gsd_mm": gsd_mm} | result)
         sections["build"] = build_report(rows, phone_gsd_mm)
