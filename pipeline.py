@@ -207,12 +207,17 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
         if options.mode == "sfm-mvs":
             metrics["photogrammetry"] = capture.details
             metrics["quality"] = stages.run("quality", _quality, spec, points, rendered, intrinsics, poses,
-                                            distance)
+                                            distance, _crop_box(bars, options.crop_margin_m))
         (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
     return metrics
 
 
 # ---------------------------------------------------------------- stages
+
+def _crop_box(bars, margin):
+    low, high = cam.bar_bounds(bars)
+    return low - margin, high + margin
+
 
 def _crop(points, colors, n_true, bars, margin):
     """Keep the surroundings within ``margin`` of the bars; the first ``n_true`` (true samples) stay."""
@@ -389,11 +394,11 @@ def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, tru
 RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points, "sfm-mvs": _photogrammetry_points}
 
 
-def _quality(spec, points, rendered, intrinsics, poses, distance):
+def _quality(spec, points, rendered, intrinsics, poses, distance, box):
     from .core import quality
 
     visible, on_bar = quality.visible_surface([view.depth for view in rendered["data"]],
-                                              [view.instance for view in rendered["data"]], intrinsics, poses)
+                                              [view.instance for view in rendered["data"]], intrinsics, poses, box)
     ground_z = 0.0 if spec["ground"]["type"] != "none" else None
     return quality.quality(points, visible, on_bar, distance, ground_z)
 

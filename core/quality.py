@@ -32,15 +32,22 @@ def surface_distance(points: np.ndarray, bars: BarDistance, ground_z: float | No
 
 
 def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intrinsics: Intrinsics,
-                    camera_to_world: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+                    camera_to_world: list[np.ndarray], box=None) -> tuple[np.ndarray, np.ndarray]:
     """Exact points of what the cameras saw (from the renderer's depth), thinned on a 1 mm grid;
-    also whether each lies on a bar."""
+    also whether each lies on a bar.
+
+    ``box`` (low, high corners): only what lies inside, the region the sample keeps of every cloud
+    (the bars and a margin, as a user crops a scan).  Ground the cameras saw beyond it is dropped
+    from every reconstruction alike, and counting it as missing would measure the crop, not the
+    reconstruction."""
     rng = np.random.default_rng(0)  # the noiseless model draws nothing; view_points wants a generator
     points, on_bar = [], []
     for depth, instance, pose in zip(depths, instances, camera_to_world):
         got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
-        points.append(got.points)
-        on_bar.append(instance[got.pixels[:, 1], got.pixels[:, 0]] > 0)
+        inside = np.ones(len(got.points), dtype=bool) if box is None else np.all(
+            (got.points >= box[0]) & (got.points <= box[1]), axis=1)
+        points.append(got.points[inside])
+        on_bar.append(instance[got.pixels[inside, 1], got.pixels[inside, 0]] > 0)
     if not points:
         return np.zeros((0, 3)), np.zeros(0, dtype=bool)
     points, on_bar = np.concatenate(points), np.concatenate(on_bar)
