@@ -215,17 +215,18 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
 # ---------------------------------------------------------------- stages
 
 def _crop_box(bars, margin):
+    """The region every cloud keeps: the bars' bounds and ``margin`` around them."""
     low, high = cam.bar_bounds(bars)
     return low - margin, high + margin
 
 
 def _crop(points, colors, n_true, bars, margin):
     """Keep the surroundings within ``margin`` of the bars; the first ``n_true`` (true samples) stay."""
-    low, high = cam.bar_bounds(bars)
+    low, high = _crop_box(bars, margin)
     rest = points[n_true:]
-    if len(rest) and np.all(rest.min(0) >= low - margin) and np.all(rest.max(0) <= high + margin):
+    if len(rest) and np.all(rest.min(0) >= low) and np.all(rest.max(0) <= high):
         return points, colors, n_true  # all inside already (mesh mode's ground is drawn there): no copies
-    inside = np.all((points >= low - margin) & (points <= high + margin), axis=1)
+    inside = np.all((points >= low) & (points <= high), axis=1)
     inside[:n_true] = True
     return points[inside], colors[inside], n_true
 
@@ -340,8 +341,7 @@ def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth, captu
     side by side on every core), merged on a GSD-sized voxel grid."""
     from concurrent.futures import ThreadPoolExecutor
 
-    low, high = cam.bar_bounds(bars)
-    low, high = low - options.crop_margin_m, high + options.crop_margin_m
+    low, high = _crop_box(bars, options.crop_margin_m)
 
     def one_view(k):  # cropped as the merged cloud will be, so nothing is merged only to be dropped
         view = rendered["data"][k]
