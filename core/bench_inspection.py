@@ -110,6 +110,20 @@ def _targets(rows: list[dict]) -> list[str]:
     return out
 
 
+def _photogrammetry_finding(rows: list[dict]) -> list[str]:
+    group = [r for r in rows if r["mode"] == "sfm-mvs"]
+    if not group:
+        return []
+    sp = spacing_errors(group)
+    points = int(np.mean([r["points"] for r in group]))
+    return ["", f"The targets are judged on `depth` clouds (every surface the cameras see, with MVS-like noise, "
+                f"holes and outliers). The `sfm-mvs` slab ({points:,} points, {sp['n']} of {sp.get('designed', 0)} "
+                "spacings measured) shows what the CPU dense stereo leaves of the bars: about a tenth of their "
+                "visible surface (the photogrammetry section's bar completeness), too little for the segmenter to "
+                "find most bars. Inspection of photogrammetric clouds is bound by that completeness, not by the "
+                "inspection's methods."]
+
+
 def inspect_report(rows: list[dict]) -> str:
     lines = ["", "## Inspection: baseline segmenter, diameters and spacings against the truth", "",
              f"`sample --layout L --seed S --mode M` (column: `--param height_m=1.2`; depth: `--no-images`), seeds "
@@ -140,6 +154,7 @@ def inspect_report(rows: list[dict]) -> str:
             f"{mean('ap50'):.1f} | {mean('ap_coco'):.1f} | {mean('precision50'):.1f} / {mean('recall50'):.1f} | "
             f"{np.mean([r['sample_s'] for r in group]):.0f} / {secs('segmentation'):.1f} / {secs('diameters'):.1f} |")
     lines += _targets(rows)
+    lines += _photogrammetry_finding(rows)
     lines += ["", "Beside the papers: inspection paper (real column, SfM): spacing ME 0.06 mm, MAE 1.61 mm, MRE 0.98 %; "
               "diameter accuracy D25-D32 95.5 %, D10-D13 77.8 % (rebar level); segmentation precision > 90 %, recall "
               "> 97 %. Synthetic-data paper: OneFormer3D 99.4 mAP on synthetic, 92.1 on real scans. Targets of this "
