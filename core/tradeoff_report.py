@@ -88,7 +88,7 @@ def front_chart(path: Path, rows: list[dict]) -> None:
         ax.set_xscale("log")
         ax.set_xlabel("seconds per sample (2 cores)")
         ax.set_ylabel(label)
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=7, loc="center right")  # sfm-mvs runs crowd the lower right, depth the top
     axes[0].set_title("time against reconstruction completeness")
     axes[1].set_title("time against downstream segmentation")
     _save(fig, path)
@@ -224,17 +224,24 @@ def report(size_name: str, rows: list[dict], inspection: list[dict], lod: list[d
         out.append("- No capture finished: nothing to recommend.")
     out += ["", "The `--quality` presets of `sample` and `dataset` (core/capture_quality.py), each beside the run "
             "of this grid with its mode and view count (this grid's scene and resolution).  `balanced` is `depth` "
-            "plus the beauty renders, whose cost is the `render s` of the `sfm-mvs` run with as many views.", "",
+            "plus the beauty renders, whose cost is the `render s` of the `sfm-mvs` run with as many views.  "
+            "`faithful` is chosen on the front of its own mode: photogrammetry is slower and keeps less than "
+            "simulated depth, and it is the only mode whose clouds carry the defects a real reconstruction has "
+            "(registration, fattened edges, lost thin bars).", "",
             "| run | quality | mode | views | resolution | beauty images | total s | bar completeness % | AP50 | "
-            "on the front |", "|---|---|---|---|---|---|---|---|---|---|"]
+            "on the front | on its mode's front |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    captures = [r for r in _captures(rows) if r["group"] == "reconstruction"]
+    mode_front = {mode: pareto([r for r in captures if r["mode"] == mode], "total_s", "completeness_bars_pct")
+                  for mode in {r["mode"] for r in captures}}
     for name, q in QUALITIES.items():
         images = "no" if q["images"] is False else "yes"
         twin = next((r for r in rows if r["group"] == "reconstruction" and r["mode"] == q["mode"] and r["lod"] == "auto"
                      and r["views"] == q["views"] and r["pose_source"] in ("", "gt-align")), None)
         measured = ([twin["run"], name, q["mode"], str(q["views"]), q["resolution"], images, _cell(twin.get("total_s")),
                      _cell(twin.get("completeness_bars_pct")), _cell(twin.get("ap50")),
-                     "yes" if twin["run"] in front else ""] if twin else
-                    ["-", name, q["mode"], str(q["views"]), q["resolution"], images, "-", "-", "-", ""])
+                     "yes" if twin["run"] in front else "",
+                     "yes" if twin["run"] in mode_front.get(q["mode"], set()) else ""] if twin else
+                    ["-", name, q["mode"], str(q["views"]), q["resolution"], images, "-", "-", "-", "", ""])
         out.append("| " + " | ".join(measured) + " |")
     out += ["", "## Stability: where SfM fails", "", "![stability](stability.png)", ""]
     stability = [r for r in rows if r["mode"] == "sfm-mvs" and (r["group"] == "stability" or r in _sfm_view_rows(rows))]
