@@ -58,7 +58,8 @@ def sfm_report(runs: list[dict]) -> str:
              f"`sample {' '.join(SFM_BASE)}` (+ `--pose-source known` for the second row), CPU: SIFT, exhaustive "
              "matching and incremental mapping in pycolmap, the CPU plane-sweep depth maps (core/dense_cpu.py), "
              "pycolmap's stereo fusion. Accuracy is the distance of the fused points to the true surfaces "
-             "(bars or ground); completeness the share of the visible true surface with a point within 2 mm.", "",
+             "(bars or ground); completeness the share of the visible true surface inside the sample's crop "
+             "(the bars and 0.25 m around them) with a point within 2 mm.", "",
              head, "|" + "---|" * (head.count("|") - 1)]
     for run in runs:
         m = run["metrics"]
