@@ -94,7 +94,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full") -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     phone_gsd_mm = gsd_m(0.7, PHONE_FOCAL_PX_AT_1024) * 1000
-    sections = _kept_sections(out)
+    sections = {}
     blender = None
     if "build" in suites:
         jobs = [(name, layout, params, level, gsd) for name, (layout, params) in SCENES.items() for level, gsd in LEVELS]
@@ -129,6 +129,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         sections["tradeoffs"] = tradeoffs_section(out, tradeoffs_dir, tradeoffs_size)
     if blender is None:
         blender = _blender_version()
+    sections = _kept_sections(out) | sections  # read last: what changed in the file meanwhile is kept
     body = "".join(f"\n<!-- section:{name} -->{sections[name]}<!-- /section:{name} -->\n"
                    for name in SUITES if name in sections)
     out.write_text(header(command, blender or "?", [n for n in SUITES if n in suites]) + body, encoding="utf-8")
