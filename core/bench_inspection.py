@@ -119,8 +119,8 @@ def _photogrammetry_finding(rows: list[dict]) -> list[str]:
     return ["", f"The targets are judged on `depth` clouds (every surface the cameras see, with MVS-like noise, "
                 f"holes and outliers). The `sfm-mvs` slab ({points:,} points, {sp['n']} of {sp.get('designed', 0)} "
                 "spacings measured) shows how little of the bars the CPU dense stereo keeps (the photogrammetry "
-                "section's bar completeness): too little for the segmenter to find most bars. Inspection of photogrammetric clouds is bound by that completeness, not by the "
-                "inspection's methods."]
+                "section's bar completeness): too little for the segmenter to find most bars. Inspection of "
+                "photogrammetric clouds is bound by that completeness, not by the inspection's methods."]
 
 
 def inspect_report(rows: list[dict]) -> str:

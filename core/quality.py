@@ -44,10 +44,12 @@ def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intri
     points, on_bar = [], []
     for depth, instance, pose in zip(depths, instances, camera_to_world):
         got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
-        inside = np.ones(len(got.points), dtype=bool) if box is None else np.all(
-            (got.points >= box[0]) & (got.points <= box[1]), axis=1)
-        points.append(got.points[inside])
-        on_bar.append(instance[got.pixels[inside, 1], got.pixels[inside, 0]] > 0)
+        seen, pixels = got.points, got.pixels
+        if box is not None:
+            inside = np.all((seen >= box[0]) & (seen <= box[1]), axis=1)
+            seen, pixels = seen[inside], pixels[inside]
+        points.append(seen)
+        on_bar.append(instance[pixels[:, 1], pixels[:, 0]] > 0)
     if not points:
         return np.zeros((0, 3)), np.zeros(0, dtype=bool)
     points, on_bar = np.concatenate(points), np.concatenate(on_bar)
