@@ -34,7 +34,13 @@ class FusionOptions:
     # 2 views, no normal check 47 600, 0.82.  The CPU backend's normals are fits to its depth, so
     # checking them repeats the depth check and only drops points; PatchMatch's own are worth it.
     min_num_pixels: int = 3  # views that must agree on a point; COLMAP's 5 is for 50+ overlapping views
-    max_reproj_error_px: float = 2.0
+    # A fused point takes in every pixel of every view within this distance of its projection, so
+    # it sets the cloud's spacing.  With COLMAP's 2 px the 7.9 M valid pixels of the slab default
+    # fused into 136 k points, spaced too far apart for a 2 mm tolerance at 1.6 mm a pixel.  Slab
+    # default (48 views, 640x480, the same depth maps): 2 px 136 k points, completeness 42.6 %
+    # (bars 11.1 %), precision 0.945; 1 px 355 k, 71.3 % (20.8 %), 0.951; 0.5 px, about the pixel
+    # the projection falls in, 793 k, 80.1 % (27.0 %), 0.958; 0.35 px 1.03 M, 79.1 %, 0.964.
+    max_reproj_error_px: float = 0.5
     max_depth_error: float = 0.01
     max_normal_error_deg: float | None = None  # None: off for the CPU backend, COLMAP's 10 for PatchMatch
 
