@@ -183,7 +183,7 @@ def _capture_arguments(parser) -> None:
     parser.add_argument("--quality", choices=tuple(QUALITIES),
                         help="fast (depth, 24 views, no beauty images), balanced (depth, 48 views, images) or "
                              "faithful (sfm-mvs, 48 views); the options below override it")
-    parser.add_argument("--mode", choices=MODES, help="reconstruction mode (default: depth)")
+    parser.add_argument("--mode", choices=MODES, help="reconstruction mode (default: sfm-mvs)")
     parser.add_argument("--views", type=int, help="camera views (default 48, the paper's 48-79)")
     parser.add_argument("--resolution", help="WxH in pixels (default 640x480)")
     parser.add_argument("--preset", choices=NAMES,

@@ -52,7 +52,7 @@ GT_SPACING_M = 1.5e-3  # true-surface samples for the paper's nearest-neighbour 
 
 @dataclass(frozen=True)
 class SampleOptions:
-    mode: str = "depth"
+    mode: str = "sfm-mvs"
     views: int = 48
     resolution: tuple = (640, 480)
     preset: str = "auto"  # a render preset, or auto: from the level of detail (render_presets.resolve)

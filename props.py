@@ -68,10 +68,10 @@ class RebarSynthSettings(bpy.types.PropertyGroup):
     capture_status: StringProperty(name="Capture Status", default="")
 
     # Dataset
-    mode: EnumProperty(name="Mode", items=[
+    mode: EnumProperty(name="Mode", default="sfm-mvs", items=[
+        ("sfm-mvs", "SfM + MVS", "Photogrammetry on the renders: COLMAP SfM, dense stereo, fusion"),
         ("depth", "Depth", "What the cameras see, with an MVS-like error model"),
-        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)"),
-        ("sfm-mvs", "SfM + MVS", "Photogrammetry on the renders: COLMAP SfM, dense stereo, fusion")])
+        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)")])
     pose_source: EnumProperty(name="Pose Source", items=[
         ("gt-align", "Camera Centres", "Align the SfM model to the true camera centres"),
         ("apriltag", "AprilTag", "Scale and place the model by an AprilTag beside the bars"),

@@ -16,7 +16,7 @@ QUALITIES = {
     # Photogrammetry as users reconstruct: SfM + dense MVS on the renders, the cloud's real defects.
     "faithful": {"mode": "sfm-mvs", "views": 48, "resolution": "640x480", "preset": "auto", "images": True},
 }
-DEFAULTS = {"mode": "depth", "views": 48, "resolution": "640x480", "preset": "auto", "images": None}
+DEFAULTS = {"mode": "sfm-mvs", "views": 48, "resolution": "640x480", "preset": "auto", "images": None}
 
 
 def resolve(quality: str | None, given: dict) -> dict:

@@ -29,19 +29,22 @@ BACKENDS = ("auto", "cuda", "cpu")
 
 @dataclass(frozen=True)
 class FusionOptions:
-    # Measured on the tests' 12-view walk at 320x240 (fused points, share within 2 mm of the truth):
-    # 3 views and a 20 degree normal check 22 300, 0.85; 3 views, no normal check 30 800, 0.85;
-    # 2 views, no normal check 47 600, 0.82.  The CPU backend's normals are fits to its depth, so
-    # checking them repeats the depth check and only drops points; PatchMatch's own are worth it.
-    min_num_pixels: int = 3  # views that must agree on a point; COLMAP's 5 is for 50+ overlapping views
-    # A fused point takes in every pixel of every view within this distance of its projection, so
-    # it sets the cloud's spacing.  With COLMAP's 2 px the 7.9 M valid pixels of the slab default
-    # fused into 136 k points, spaced too far apart for a 2 mm tolerance at 1.6 mm a pixel.  Slab
-    # default (48 views, 640x480, the same depth maps): 2 px 136 k points, completeness 42.6 %
-    # (bars 11.1 %), precision 0.945; 1 px 355 k, 71.3 % (20.8 %), 0.951; 0.5 px, about the pixel
-    # the projection falls in, 793 k, 80.1 % (27.0 %), 0.958; 0.35 px 1.03 M, 79.1 %, 0.964.
+    # A fused point takes in every pixel of every view within ``max_reproj_error_px`` of its
+    # projection, so that radius sets the cloud's spacing.  With COLMAP's 2 px the 7.9 M valid
+    # pixels of the slab default (48 views, 640x480) fused into 136 k points, too far apart for a
+    # 2 mm tolerance at 1.6 mm a pixel.  The same depth maps, 3 views a point (points,
+    # completeness at 2 mm, of the bars, precision): 2 px 136 k, 42.6 %, 11.1 %, 0.945; 1 px 355 k,
+    # 71.3 %, 20.8 %, 0.951; 0.5 px (about the pixel the projection falls in) 793 k, 80.1 %,
+    # 27.0 %, 0.958; 0.35 px 1.03 M, 79.1 %, 26.4 %, 0.964.  At 0.5 px, 2 views a point:
+    # 980 k, 83.6 %, 33.1 %, 0.953; with the sweep's 3 px aggregation (dense_cpu) 943 k, 81.9 %,
+    # 39.9 %, 0.944.  The thin bars are seen well by fewer views than the ground, so two views
+    # that agree (each already confirmed by two neighbours in dense_cpu) make a point.
+    min_num_pixels: int = 2  # COLMAP's 5 is for 50+ overlapping views at full resolution
     max_reproj_error_px: float = 0.5
     max_depth_error: float = 0.01
+    # The CPU backend's normals are fits to its depth, so checking them repeats the depth check and
+    # only drops points (12-view walk at 320x240, 2 px: 22 300 points with a 20 degree check,
+    # 30 800 without, the same 0.85 within 2 mm); PatchMatch's own normals are worth checking.
     max_normal_error_deg: float | None = None  # None: off for the CPU backend, COLMAP's 10 for PatchMatch
 
     def pycolmap(self, backend: str):

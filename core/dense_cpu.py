@@ -77,7 +77,11 @@ class StereoOptions:
     norm_window: int = 5  # px, local mean and contrast normalisation
     match_window: int = 3  # px, normalised products summed per neighbour
     keep_best: float = 0.5  # share of the neighbours whose scores are averaged
-    guide_radius: int = 5  # px, edge-aware aggregation of the merged score
+    # px, edge-aware aggregation of the merged score.  Slab default, 48 views (share of the pixels within
+    # 2 mm of the truth after the geometric filter, all / on bars): radius 5 57.1 % / 9.9 %, 3 51.3 % /
+    # 12.7 %; fused, bar completeness 27.0 % -> 33.2 % (3 views a point): the window spills less
+    # from the ground onto the thin bars, whose pixels took the ground's depth.
+    guide_radius: int = 3
     guide_eps: float = 1e-3  # guided filter regulariser, guide in [0, 1]
     # the sweep
     sweep: str = "auto"  # "auto": scene planes when the points have a dominant plane, fronto otherwise

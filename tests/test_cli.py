@@ -133,7 +133,7 @@ def test_the_blender_entry_script_runs_the_same_command_line(tmp_path):
 
 
 @pytest.mark.parametrize("extra, expected", [
-    ([], {"mode": "depth", "views": 48, "resolution": (640, 480), "preset": "auto", "images": None}),
+    ([], {"mode": "sfm-mvs", "views": 48, "resolution": (640, 480), "preset": "auto", "images": None}),
     (["--quality", "fast"], {"mode": "depth", "views": 24, "images": False}),
     (["--quality", "faithful", "--views", "12"], {"mode": "sfm-mvs", "views": 12, "images": True}),
     (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": 48, "images": False}),
