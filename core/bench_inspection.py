@@ -111,16 +111,21 @@ def _targets(rows: list[dict]) -> list[str]:
 
 
 def _photogrammetry_finding(rows: list[dict]) -> list[str]:
+    """What the photogrammetric row says beside the simulated-depth slab, in the rows' own numbers."""
     group = [r for r in rows if r["mode"] == "sfm-mvs"]
     if not group:
         return []
+    depth = [r for r in rows if r["mode"] == "depth" and r["layout"] == "slab"]
     sp = spacing_errors(group)
     points = int(np.mean([r["points"] for r in group]))
+    ap50 = float(np.mean([r["segmentation"]["ap50"] or 0.0 for r in group]))
+    against = (f" against {np.mean([r['segmentation']['ap50'] or 0.0 for r in depth]):.1f} on the `depth` slab"
+               if depth else "")
     return ["", f"The targets are judged on `depth` clouds (every surface the cameras see, with MVS-like noise, "
-                f"holes and outliers). The `sfm-mvs` slab ({points:,} points, {sp['n']} of {sp.get('designed', 0)} "
-                "spacings measured) shows how little of the bars the CPU dense stereo keeps (the photogrammetry "
-                "section's bar completeness): too little for the segmenter to find most bars. Inspection of "
-                "photogrammetric clouds is bound by that completeness, not by the inspection's methods."]
+                f"holes and outliers). The `sfm-mvs` slab ({points:,} points) has {sp['n']} of "
+                f"{sp.get('designed', 0)} spacings measured and AP50 {ap50:.1f}{against}. The CPU dense stereo "
+                "keeps less of the thin bars than of the ground (the photogrammetry section's bar completeness), "
+                "and what it misses the inspection cannot measure."]
 
 
 def inspect_report(rows: list[dict]) -> str:
