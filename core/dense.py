@@ -36,8 +36,8 @@ class FusionOptions:
     # completeness at 2 mm, of the bars, precision): 2 px 136 k, 42.6 %, 11.1 %, 0.945; 1 px 355 k,
     # 71.3 %, 20.8 %, 0.951; 0.5 px (about the pixel the projection falls in) 793 k, 80.1 %,
     # 27.0 %, 0.958; 0.35 px 1.03 M, 79.1 %, 26.4 %, 0.964.  At 0.5 px, 2 views a point:
-    # 980 k, 83.6 %, 33.1 %, 0.953; with the sweep's 3 px aggregation (dense_cpu) 943 k, 81.9 %,
-    # 39.9 %, 0.944.  The thin bars are seen well by fewer views than the ground, so two views
+    # 980 k, 83.6 %, 33.1 %, 0.953 (dense_cpu's windows, chosen with this fusion, then took the
+    # bars to 44.8 %).  The thin bars are seen well by fewer views than the ground, so two views
     # that agree (each already confirmed by two neighbours in dense_cpu) make a point.
     min_num_pixels: int = 2  # COLMAP's 5 is for 50+ overlapping views at full resolution
     max_reproj_error_px: float = 0.5

@@ -74,14 +74,16 @@ class StereoOptions:
     # FAST-denoised drafts (16 walk views of the default slab, 640x480) 0.3 took the share of fused
     # points within 2 mm of the truth from 0.92 to 0.97 and of bar points from 0.48 to 0.54.
     smooth_sigma: float = 0.3
-    norm_window: int = 5  # px, local mean and contrast normalisation
+    # The windows are kept inside a bar: a thin bar (6-8 px across at the slab default) whose windows
+    # reach the textured ground takes the ground's depth (a third of its valid pixels with 5 px and
+    # radius 5).  Slab default, 48 views, fused (completeness at 2 mm, of the bars, precision):
+    # normalisation 5 px and guide radius 5: 83.6 %, 33.1 %, 0.953; 5 and 3: 81.9 %, 39.9 %, 0.944;
+    # 3 and 5: 84.7 %, 35.6 %, 0.962; 3 and 3: 83.2 %, 44.8 %, 0.955; 3 and 2: 81.6 %, 48.8 %, 0.954.
+    # A 1 px match window instead of 3: 78.8 %, 38.1 %, 0.909 (with 5 and 3).
+    norm_window: int = 3  # px, local mean and contrast normalisation
     match_window: int = 3  # px, normalised products summed per neighbour
     keep_best: float = 0.5  # share of the neighbours whose scores are averaged
-    # px, edge-aware aggregation of the merged score.  Slab default, 48 views (share of the pixels within
-    # 2 mm of the truth after the geometric filter, all / on bars): radius 5 57.1 % / 9.9 %, 3 51.3 % /
-    # 12.7 %; fused, bar completeness 27.0 % -> 33.2 % (3 views a point): the window spills less
-    # from the ground onto the thin bars, whose pixels took the ground's depth.
-    guide_radius: int = 3
+    guide_radius: int = 3  # px, edge-aware aggregation of the merged score
     guide_eps: float = 1e-3  # guided filter regulariser, guide in [0, 1]
     # the sweep
     sweep: str = "auto"  # "auto": scene planes when the points have a dominant plane, fronto otherwise
