@@ -74,9 +74,10 @@ class StereoOptions:
     # FAST-denoised drafts (16 walk views of the default slab, 640x480) 0.3 took the share of fused
     # points within 2 mm of the truth from 0.92 to 0.97 and of bar points from 0.48 to 0.54.
     smooth_sigma: float = 0.3
-    # The windows are kept inside a bar: a thin bar (6-8 px across at the slab default) whose windows
-    # reach the textured ground takes the ground's depth (a third of its valid pixels with 5 px and
-    # radius 5).  Slab default, 48 views, fused (completeness at 2 mm, of the bars, precision):
+    # The windows are kept inside a bar: a thin bar (7-9 px across at the slab default) whose windows
+    # reach the textured ground takes the ground's depth (with 5 px and radius 5, 42 % of its valid
+    # pixels lay over 5 mm behind the bar, a quarter over 74 mm: on the ground).  Slab default,
+    # 48 views, fused (completeness at 2 mm, of the bars, precision):
     # normalisation 5 px and guide radius 5: 83.6 %, 33.1 %, 0.953; 5 and 3: 81.9 %, 39.9 %, 0.944;
     # 3 and 5: 84.7 %, 35.6 %, 0.962; 3 and 3: 83.2 %, 44.8 %, 0.955; 3 and 2: 81.6 %, 48.8 %, 0.954.
     # A 1 px match window instead of 3: 78.8 %, 38.1 %, 0.909 (with 5 and 3).
