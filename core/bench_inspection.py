@@ -110,6 +110,11 @@ def _targets(rows: list[dict]) -> list[str]:
     return out
 
 
+def _mean_score(rows: list[dict], key: str) -> float:
+    """Mean of one segmentation score over the samples; a sample without it counts 0."""
+    return float(np.mean([r["segmentation"][key] if r["segmentation"][key] is not None else 0.0 for r in rows]))
+
+
 def _photogrammetry_finding(rows: list[dict]) -> list[str]:
     """What the photogrammetric row says beside the simulated-depth slab, in the rows' own numbers."""
     group = [r for r in rows if r["mode"] == "sfm-mvs"]
@@ -118,9 +123,8 @@ def _photogrammetry_finding(rows: list[dict]) -> list[str]:
     depth = [r for r in rows if r["mode"] == "depth" and r["layout"] == "slab"]
     sp = spacing_errors(group)
     points = int(np.mean([r["points"] for r in group]))
-    ap50 = float(np.mean([r["segmentation"]["ap50"] or 0.0 for r in group]))
-    against = (f" against {np.mean([r['segmentation']['ap50'] or 0.0 for r in depth]):.1f} on the `depth` slab"
-               if depth else "")
+    ap50 = _mean_score(group, "ap50")
+    against = f" against {_mean_score(depth, 'ap50'):.1f} on the `depth` slab" if depth else ""
     return ["", f"The targets are judged on `depth` clouds (every surface the cameras see, with MVS-like noise, "
                 f"holes and outliers). The `sfm-mvs` slab ({points:,} points) has {sp['n']} of "
                 f"{sp.get('designed', 0)} spacings measured and AP50 {ap50:.1f}{against}. The CPU dense stereo "
@@ -146,8 +150,7 @@ def inspect_report(rows: list[dict]) -> str:
         sp = spacing_errors(group)
         large, n_large = diameter_accuracy(group, 25.0, 33.0)
         small, n_small = diameter_accuracy(group, 9.0, 13.0)
-        seg = [r["segmentation"] for r in group]
-        mean = lambda key: float(np.mean([s[key] if s[key] is not None else 0.0 for s in seg]))
+        mean = lambda key: _mean_score(group, key)
         secs = lambda key: float(np.mean([r["report"]["seconds"][key] for r in group]))
         spacing_cell = (f"{sp['me']:.2f} / {sp['mae']:.2f} mm / {sp['mre']:.2f} %" if sp["n"] else "-")
         lines.append(
