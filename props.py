@@ -4,8 +4,8 @@
 import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
-from .core import layouts, rebar_tables
-from .core.spec import DEFAULT_GSD_MM, GROUND_TYPES, LOD_LEVELS
+from .model import layouts, rebar_tables
+from .model.spec import DEFAULT_GSD_MM, GROUND_TYPES, LOD_LEVELS
 
 _LOD_HELP = {
     "auto": "Ribs and profile detail from the target ground sampling distance",

@@ -8,9 +8,9 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import cameras as cam, camera_files, render_presets
-from ..core.errors import UserError
-from ..core.spec import bar_models, check
+from ..capture import cameras as cam, camera_files, render_presets
+from ..common.errors import UserError
+from ..model.spec import bar_models, check
 
 
 def scene_spec(scene) -> dict:
@@ -21,7 +21,7 @@ def scene_spec(scene) -> dict:
 
 
 def sample_views(scene, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
-    from ..core.ground_truth import BarDistance  # scipy: imported on use, not at register time
+    from ..truth.ground_truth import BarDistance  # scipy: imported on use, not at register time
 
     spec = scene_spec(scene)
     bars = bar_models(spec)
@@ -40,7 +40,7 @@ class REBAR_OT_sample_cameras(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        from ..core.ground_truth import rib_tolerance
+        from ..truth.ground_truth import rib_tolerance
         from ..scene import render
 
         settings = context.scene.rebar_synth
@@ -117,7 +117,7 @@ class REBAR_OT_render_views(bpy.types.Operator):
         return {"RUNNING_MODAL"}
 
     def _write_cameras(self, context, folder, cameras):
-        from ..core.cameras import OPENCV_TO_BLENDER
+        from ..capture.cameras import OPENCV_TO_BLENDER
 
         scene = context.scene
         intrinsics = cam.phone_intrinsics(scene.render.resolution_x, scene.render.resolution_y)

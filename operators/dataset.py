@@ -11,13 +11,13 @@ from pathlib import Path
 
 import bpy
 
-from ..core.errors import UserError
+from ..common.errors import UserError
 
 _RUNNING: dict = {}  # the one background dataset run of this Blender session
 
 
 def dataset_command(settings, progress_file: Path) -> list[str]:
-    from ..dataset import worker_command
+    from ..pipeline.dataset import worker_command
 
     out = Path(bpy.path.abspath(settings.dataset_dir))
     if not settings.dataset_dir:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import bpy
 
-from ..core import appearance, layouts, spec as spec_mod
-from ..core.errors import UserError
+from ..model import appearance, layouts, spec as spec_mod
+from ..common.errors import UserError
 
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 

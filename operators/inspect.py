@@ -10,14 +10,14 @@ from pathlib import Path
 
 import bpy
 
-from ..core.errors import UserError
+from ..common.errors import UserError
 from .dataset import interrupt, last_error_line
 
 _RUNNING: dict = {}
 
 
 def inspect_command(settings, progress_file: Path) -> list[str]:
-    from ..dataset import worker_command
+    from ..pipeline.dataset import worker_command
 
     for value, field in ((settings.design_path, "Design"), (settings.scan_path, "Scan"),
                          (settings.report_dir, "Report Folder")):

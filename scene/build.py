@@ -12,10 +12,10 @@ from typing import Callable
 import bpy
 import numpy as np
 
-from ..core import lod
-from ..core.bar_geometry import fillets
-from ..core.ground_truth import rib_tolerance
-from ..core.spec import BarModel, bar_models, dumps
+from ..model import lod
+from ..model.bar_geometry import fillets
+from ..truth.ground_truth import rib_tolerance
+from ..model.spec import BarModel, bar_models, dumps
 from ..nodes.bar import RIB_TYPE_INDEX, bar_group
 from ..nodes.materials import ground_material, steel_material
 from .markers import add_markers

@@ -8,7 +8,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..core import ply
+from ..formats import ply
 
 OBJECT_NAME = "Rebar Inspection"
 MAX_POINTS = 300_000  # a viewport cloud: enough to read every bar, light enough to orbit

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import bpy
 
-from ..core.errors import UserError
+from ..common.errors import UserError
 from ..nodes.builder import Tree
 
 WORLD = "Rebar Synth World"

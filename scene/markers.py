@@ -14,7 +14,7 @@ import math
 import bpy
 import numpy as np
 
-from ..core import apriltag
+from ..capture import apriltag
 
 PIXELS_PER_CELL = 32  # sharper than any capture here resolves a 10 cm tag
 

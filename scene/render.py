@@ -17,8 +17,8 @@ from typing import Callable
 import bpy
 import numpy as np
 
-from ..core.cameras import Intrinsics, intrinsics_for_blender, to_blender
-from ..core.render_presets import RenderPreset
+from ..capture.cameras import Intrinsics, intrinsics_for_blender, to_blender
+from ..capture.render_presets import RenderPreset
 from ..nodes.builder import Tree
 
 CAMERAS_COLLECTION = "Rebar Synth Cameras"

@@ -42,7 +42,7 @@ def package_beside_this_script():
 def main() -> int:
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
     package = installed_extension() or package_beside_this_script()
-    cli = importlib.import_module(f"{package.__name__}.cli")
+    cli = importlib.import_module(f"{package.__name__}.cli.main")
     return cli.main(argv)
 
 

@@ -14,9 +14,9 @@ import cv2
 import numpy as np
 import pytest
 
-from rebar_synth.core import apriltag
-from rebar_synth.core.cameras import look_at, phone_intrinsics
-from rebar_synth.core.errors import UserError
+from rebar_synth.capture import apriltag
+from rebar_synth.capture.cameras import look_at, phone_intrinsics
+from rebar_synth.common.errors import UserError
 
 WIDTH, HEIGHT = 320, 240
 SUPERSAMPLE = 2

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rebar_synth.core import layouts, lod, spec as spec_mod
-from rebar_synth.core.bar_geometry import Arc, tube_bounds
-from rebar_synth.core.errors import UserError
-from rebar_synth.core.ground_truth import BarDistance
+from rebar_synth.model import layouts, lod, spec as spec_mod
+from rebar_synth.model.bar_geometry import Arc, tube_bounds
+from rebar_synth.common.errors import UserError
+from rebar_synth.truth.ground_truth import BarDistance
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 SMALL = {"slab": {"bars_x": 4, "bars_y": 3}, "column": {"height_m": 0.6}, "wall": {"length_m": 0.5, "height_m": 0.5},

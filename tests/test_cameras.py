@@ -7,9 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from rebar_synth.core import camera_files, cameras as cam, layouts, spec as spec_mod
-from rebar_synth.core.errors import UserError
-from rebar_synth.core.ground_truth import BarDistance
+from rebar_synth.capture import camera_files, cameras as cam
+from rebar_synth.model import layouts, spec as spec_mod
+from rebar_synth.common.errors import UserError
+from rebar_synth.truth.ground_truth import BarDistance
 
 
 def _scene(layout, params=None):

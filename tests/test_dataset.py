@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from conftest import run_cli, sigint_as_in_a_terminal
-from rebar_synth.core import ply
+from rebar_synth.formats import ply
 
 SMALL = ["--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--param", "chairs=false",
          "--mode", "depth", "--views", "4", "--resolution", "160x120", "--distance", "0.45-0.55"]

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
-from rebar_synth.core import dense_cpu as dc
+from rebar_synth.recon import dense_cpu as dc
 
 WIDTH, HEIGHT = 320, 240
 
@@ -333,7 +333,7 @@ def test_dominant_plane_finds_the_ground_among_bars():
 
 
 def test_options_name_a_wrong_sweep():
-    from rebar_synth.core.errors import UserError
+    from rebar_synth.common.errors import UserError
 
     with pytest.raises(UserError, match="stereo.sweep.*allowed: auto, scene, fronto, both"):
         dc.StereoOptions(sweep="sideways")

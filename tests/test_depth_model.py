@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rebar_synth.core import cameras as cam
-from rebar_synth.core.depth_model import NOISELESS, DepthErrorModel, merge, view_points
+from rebar_synth.capture import cameras as cam
+from rebar_synth.capture.depth_model import NOISELESS, DepthErrorModel, merge, view_points
 
 K = cam.phone_intrinsics(320, 240)
 POSE = cam.look_at(np.array([0.0, 0.0, 0.7]), np.zeros(3), up=(0.0, 1.0, 0.0))

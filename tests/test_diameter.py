@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rebar_synth.core import diameter as dm
+from rebar_synth.inspection import diameter as dm
 
 CENTRE = np.array([0.0013, -0.0008])  # off the origin, so a fit cannot succeed by assuming it
 ALL_STANDARD = [(set_name, name, d) for set_name, cands in dm.CANDIDATE_SETS.items() for name, d in cands]

@@ -7,9 +7,9 @@ import pytest
 from scipy import stats
 from scipy.spatial import cKDTree
 
-from rebar_synth.core import layouts, spec as spec_mod
-from rebar_synth.core.bar_geometry import Arc, Line
-from rebar_synth.core.ground_truth import BarDistance, _primitives, rib_tolerance, sample_surface
+from rebar_synth.model import layouts, spec as spec_mod
+from rebar_synth.model.bar_geometry import Arc, Line
+from rebar_synth.truth.ground_truth import BarDistance, _primitives, rib_tolerance, sample_surface
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_bends_have_more_area_outside_than_inside(column_bars):
     """Pappus: the outer half of a bend holds phi*r*(pi*R + 2r), the inner phi*r*(pi*R - 2r)."""
     arc = next(p for b in column_bars for p in b.pieces if isinstance(p, Arc) and b.role == "tie")
     bar = next(b for b in column_bars if arc in b.pieces)
-    from rebar_synth.core.ground_truth import _sample_torus
+    from rebar_synth.truth.ground_truth import _sample_torus
 
     points, _ = _sample_torus(arc, bar.radius, 200_000, np.random.default_rng(2))
     rel = points - arc.center

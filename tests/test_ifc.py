@@ -12,8 +12,9 @@ import ifcopenshell.util.unit
 import numpy as np
 import pytest
 
-from rebar_synth.core import bar_geometry, ifc, layouts, spec
-from rebar_synth.core.errors import UserError
+from rebar_synth.model import bar_geometry, layouts, spec
+from rebar_synth.formats import ifc
+from rebar_synth.common.errors import UserError
 
 TOLERANCE_M = 1e-4  # 0.1 mm
 

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from rebar_synth.core import defects, instance_metrics, layouts, ply, segment
-from rebar_synth.core.spec import dumps
+from rebar_synth.model import defects, layouts
+from rebar_synth.inspection import instance_metrics, segment
+from rebar_synth.formats import ply
+from rebar_synth.model.spec import dumps
 
 SLAB = ["--layout", "slab", "--seed", "3", "--mode", "mesh", "--param", "bars_x=6", "--param", "bars_y=6",
         "--param", "spacing_x_m=0.15", "--param", "spacing_y_m=0.15", "--param", "chairs=false"]
@@ -119,7 +121,7 @@ def test_tracking_reports_the_checkpoint_1_tie_resolved_at_checkpoint_2(tmp_path
 
 
 def test_a_scan_outside_the_design_frame_is_registered_first(tmp_path, slab_with_defects):
-    from rebar_synth.core import inspection
+    from rebar_synth.inspection import design_check as inspection
 
     design = json.loads((slab_with_defects / "design.json").read_text())
     _, xyz = _xyz(slab_with_defects)

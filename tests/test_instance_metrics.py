@@ -19,9 +19,9 @@ import json
 
 import numpy as np
 import pytest
-from rebar_synth.core import instance_metrics
-from rebar_synth.core.errors import UserError
-from rebar_synth.core.instance_metrics import (
+from rebar_synth.inspection import instance_metrics
+from rebar_synth.common.errors import UserError
+from rebar_synth.inspection.instance_metrics import (
     Prediction,
     evaluate,
     load_prediction,
@@ -220,7 +220,7 @@ def test_prediction_masks_outside_the_sample_are_refused():
 
 
 def test_product_classes_match_the_semantic_table():
-    from rebar_synth.core.labels import SEMANTIC_CLASSES
+    from rebar_synth.truth.labels import SEMANTIC_CLASSES
 
     assert instance_metrics.PRODUCT_CLASSES == {k: v for k, v in SEMANTIC_CLASSES.items() if k >= 2}
 

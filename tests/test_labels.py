@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from rebar_synth.core import labels, layouts
-from rebar_synth.core.ground_truth import BarDistance, sample_surface
-from rebar_synth.core.spec import bar_models
+from rebar_synth.truth import labels
+from rebar_synth.model import layouts
+from rebar_synth.truth.ground_truth import BarDistance, sample_surface
+from rebar_synth.model.spec import bar_models
 
 
 def test_points_near_only_the_lowest_id_bar_still_get_its_classes():

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from rebar_synth.core import layouts, spec as spec_mod
-from rebar_synth.core.bar_geometry import fillets
-from rebar_synth.core.errors import UserError
+from rebar_synth.model import layouts, spec as spec_mod
+from rebar_synth.model.bar_geometry import fillets
+from rebar_synth.common.errors import UserError
 
 
 @pytest.mark.parametrize("layout", layouts.LAYOUTS)

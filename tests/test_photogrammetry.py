@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from rebar_synth.core import align, dense, ply
-from rebar_synth.core.ground_truth import BarDistance
-from rebar_synth.core.spec import bar_models
+from rebar_synth.recon import align, dense
+from rebar_synth.formats import ply
+from rebar_synth.truth.ground_truth import BarDistance
+from rebar_synth.model.spec import bar_models
 
 SMALL = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
          "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--mode", "sfm-mvs", "--views", "12",
@@ -125,8 +126,8 @@ def test_the_cuda_dense_backend_is_chosen_where_pycolmap_has_cuda():
 
 
 def test_icp_recovers_a_small_rigid_offset_of_the_true_surface():
-    from rebar_synth.core import layouts
-    from rebar_synth.core.ground_truth import sample_surface
+    from rebar_synth.model import layouts
+    from rebar_synth.truth.ground_truth import sample_surface
 
     bars = bar_models(layouts.make_spec("slab", seed=2))
     surface = sample_surface(bars, density_per_m2=2e5, rng=np.random.default_rng(0)).points

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from rebar_synth.core import layouts, quality, spec as spec_mod
-from rebar_synth.core.cameras import look_at, phone_intrinsics
-from rebar_synth.core.ground_truth import BarDistance
+from rebar_synth.model import layouts, spec as spec_mod
+from rebar_synth.truth import quality
+from rebar_synth.capture.cameras import look_at, phone_intrinsics
+from rebar_synth.truth.ground_truth import BarDistance
 
 HEIGHT_M = 0.5
 AWAY = np.array([50.0, 0.0, 0.0])  # ground far from the slab's bars: its true surface is the ground plane

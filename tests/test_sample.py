@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
-from rebar_synth.core import camera_files, cameras as cam, ply, spec as spec_mod
-from rebar_synth.core.ground_truth import BarDistance
+from rebar_synth.capture import camera_files, cameras as cam
+from rebar_synth.formats import ply
+from rebar_synth.model import spec as spec_mod
+from rebar_synth.truth.ground_truth import BarDistance
 
 TINY = ["--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--param", "chairs=false",
         "--views", "8", "--resolution", "320x240", "--preset", "draft", "--distance", "0.45-0.55"]

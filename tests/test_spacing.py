@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from rebar_synth.core.spacing import Piece, bar_spacings, mean_spacing, spacing
+from rebar_synth.inspection.spacing import Piece, bar_spacings, mean_spacing, spacing
 
 
 def _vertical(owner, x, y, length=1.0):

@@ -8,8 +8,8 @@ import math
 import pytest
 
 from conftest import run_cli
-from rebar_synth.core import spec as spec_mod
-from rebar_synth.core.errors import UserError
+from rebar_synth.model import spec as spec_mod
+from rebar_synth.common.errors import UserError
 
 
 def _set(path: str, value):

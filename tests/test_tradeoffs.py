@@ -12,9 +12,9 @@ import cv2
 import numpy as np
 import pytest
 
-from rebar_synth.core import lod, rebar_tables
-from rebar_synth.core.spec import RIB_TYPES
-from rebar_synth.core.tradeoff_report import pareto
+from rebar_synth.model import lod, rebar_tables
+from rebar_synth.model.spec import RIB_TYPES
+from rebar_synth.bench.tradeoff_report import pareto
 
 CHARTS = ("tradeoff_front.png", "stability.png", "inspection_noise.png", "lod.png")
 NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?![\w.])")
@@ -108,8 +108,8 @@ def test_the_automatic_level_never_models_sub_pixel_ribs_and_never_drops_three_p
 
 @pytest.mark.parametrize("gsd_mm, expected", [(None, "draft"), (0.1, "standard")])
 def test_the_automatic_render_preset_follows_the_level_of_detail(gsd_mm, expected):
-    from rebar_synth.core import layouts
-    from rebar_synth.pipeline import SampleOptions, prepare_spec
+    from rebar_synth.model import layouts
+    from rebar_synth.pipeline.sample import SampleOptions, prepare_spec
 
     spec = layouts.make_spec("slab", 0, {"bars_x": 3, "bars_y": 3})
     prepared = prepare_spec(spec, SampleOptions(views=8, resolution=(320, 240), gsd_mm=gsd_mm).check())

@@ -1,0 +1,52 @@
+"""Named Cycles settings.  Their cost on 2 cores is in BENCHMARKS.md."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..common.errors import UserError
+
+
+@dataclass(frozen=True)
+class RenderPreset:
+    samples: int
+    denoise: bool
+    max_bounces: int
+    denoise_quality: str = "HIGH"  # OpenImageDenoise: HIGH, BALANCED or FAST (FAST also prefilters fast)
+
+
+PRESETS = {
+    # draft denoises at OpenImageDenoise's FAST quality: the default quality costs more than the path
+    # tracing at low sample counts (shared/reference/blender.md), FAST costs little, and Monte-Carlo
+    # noise is what breaks SfM at low resolution.  Measured on 12 walk views at 320x240 (2 cores):
+    # 8 samples without the denoiser 17 s, 350 sparse points, cameras 5.6 mm RMS from the truth;
+    # with FAST 25 s, 3114 points, 0.14 mm; 16 samples with FAST 41 s, 3383 points, 0.14 mm.
+    "draft": RenderPreset(8, True, 2, "FAST"),
+    "standard": RenderPreset(16, True, 4),
+    "final": RenderPreset(64, True, 8),
+}
+
+
+AUTO = "auto"
+NAMES = (AUTO, *PRESETS)
+
+
+def check(name: str) -> str:
+    if name not in NAMES:
+        raise UserError(f"{name!r} is not a render preset; allowed: {', '.join(NAMES)}", field="--preset")
+    return name
+
+
+def resolve(name: str, ribs_modelled: bool) -> str:
+    """``auto`` follows the level of detail: draft for nominal cylinders; standard once ribs are
+    geometry, since their shading is detail at the pixel scale that the draft denoiser smooths away."""
+    check(name)
+    if name != AUTO:
+        return name
+    return "standard" if ribs_modelled else "draft"
+
+
+def preset(name: str) -> RenderPreset:
+    if name not in PRESETS:
+        raise UserError(f"{name!r} is not a render preset; allowed: {', '.join(PRESETS)}", field="--preset")
+    return PRESETS[name]

@@ -1,1 +1,0 @@
-"""bpy-free domain code: spec, layouts, bar geometry, ground truth, benchmarks."""

@@ -1,0 +1,251 @@
+"""Structure from motion with pycolmap on rendered images, with the intrinsics kept fixed.
+
+The renders come from known pinhole cameras, so the camera model is PINHOLE
+with the true fx, fy, cx, cy and bundle adjustment never refines them: what
+SfM has to find is the poses, as with a calibrated phone.  Matching follows
+the capture: sequential for a walk (neighbours in time are neighbours in
+space), exhaustive while the pair count is affordable, spatial (with the
+capture's camera positions as priors, as a phone's AR tracking gives them)
+beyond.  ``known`` skips pose estimation and triangulates matched features
+with the exact poses, which separates MVS error from pose error.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..capture.cameras import Intrinsics
+from ..common.errors import UserError
+
+MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
+MAPPERS = ("incremental", "global")
+TAKES_CANCELLATION_TOKEN = {"extract_features", "match_exhaustive", "match_sequential", "match_spatial",
+                            "incremental_mapping", "triangulate_points", "undistort_images", "patch_match_stereo",
+                            "stereo_fusion"}  # global_mapping takes none
+EXHAUSTIVE_MAX_VIEWS = 150  # 11 175 pairs: beyond, matching dominates the sample's time on 2 cores
+
+
+@dataclass(frozen=True)
+class SfmOptions:
+    matcher: str = "auto"
+    mapper: str = "incremental"
+    max_features: int = 8192
+    seed: int = 0
+
+    def check(self) -> "SfmOptions":
+        if self.matcher not in MATCHERS:
+            raise UserError(f"{self.matcher!r} is not a matcher; allowed: {', '.join(MATCHERS)}", field="--matcher")
+        if self.mapper not in MAPPERS:
+            raise UserError(f"{self.mapper!r} is not a mapper; allowed: {', '.join(MAPPERS)}", field="--mapper")
+        return self
+
+
+@dataclass
+class SfmResult:
+    reconstruction: object | None  # pycolmap.Reconstruction: the largest model
+    registered: list[str]
+    failed: list[str]
+    model_sizes: list[int]  # registered images of every model found, largest first
+    matcher: str
+    mapper: str
+    device: str
+    seconds: dict = field(default_factory=dict)
+
+    @property
+    def registration_ratio(self) -> float:
+        total = len(self.registered) + len(self.failed)
+        return len(self.registered) / total if total else 0.0
+
+    def to_dict(self) -> dict:
+        return {"matcher": self.matcher, "mapper": self.mapper, "device": self.device,
+                "registered": len(self.registered), "images": len(self.registered) + len(self.failed),
+                "registration_ratio": round(self.registration_ratio, 4), "failed_images": self.failed,
+                "model_sizes": self.model_sizes,
+                "sparse_points": self.reconstruction.num_points3D() if self.reconstruction is not None else 0,
+                "seconds": self.seconds}
+
+
+def choose_matcher(requested: str, views: int, sampler: str) -> str:
+    if requested != "auto":
+        return requested
+    if sampler == "walk":
+        return "sequential"
+    return "exhaustive" if views <= EXHAUSTIVE_MAX_VIEWS else "spatial"
+
+
+def device():
+    """CUDA SIFT and matching where this pycolmap has it, else the CPU."""
+    import pycolmap
+
+    return pycolmap.Device.cuda if pycolmap.has_cuda else pycolmap.Device.cpu
+
+
+def quiet_logs() -> None:
+    """pycolmap logs every image at INFO to stderr; warnings and errors still show."""
+    import pycolmap
+
+    pycolmap.logging.minloglevel = 1
+
+
+def extract_and_match(database: Path, image_dir: Path, names: list[str], intrinsics: Intrinsics, matcher: str,
+                      options: SfmOptions, centres: np.ndarray | None, seconds: dict) -> None:
+    import pycolmap
+
+    quiet_logs()
+    reader = pycolmap.ImageReaderOptions(
+        camera_model="PINHOLE", camera_params=f"{intrinsics.fx},{intrinsics.fy},{intrinsics.cx},{intrinsics.cy}")
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.sift.max_num_features = options.max_features
+    extraction.num_threads = os.cpu_count() or 1  # said outright: "all threads" (-1) logs a memory warning
+    start = time.perf_counter()
+    cancellable(pycolmap.extract_features, database, image_dir, image_names=names,
+                camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction,
+                device=device())
+    seconds["features"] = round(time.perf_counter() - start, 3)
+    if matcher == "spatial":
+        _write_position_priors(database, names, centres)
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.ransac.random_seed = options.seed
+    start = time.perf_counter()
+    match = {"exhaustive": pycolmap.match_exhaustive, "sequential": pycolmap.match_sequential,
+             "spatial": pycolmap.match_spatial}[matcher]
+    pairing = {"exhaustive": pycolmap.ExhaustivePairingOptions, "sequential": pycolmap.SequentialPairingOptions,
+               "spatial": pycolmap.SpatialPairingOptions}[matcher]()
+    if matcher == "spatial":
+        pairing.ignore_z = False  # the cameras circle a structure in 3D, not a flat aerial grid
+    cancellable(match, database, pairing_options=pairing, verification_options=verification, device=device())
+    seconds["matching"] = round(time.perf_counter() - start, 3)
+
+
+def _write_position_priors(database: Path, names: list[str], centres: np.ndarray) -> None:
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        by_name = {image.name: image for image in db.read_all_images()}
+        for name, centre in zip(names, centres):
+            prior = pycolmap.PosePrior(position=np.asarray(centre, dtype=float),
+                                       coordinate_system=pycolmap.PosePriorCoordinateSystem.CARTESIAN,
+                                       corr_data_id=by_name[name].data_id)
+            db.write_pose_prior(prior)
+    finally:
+        db.close()
+
+
+def run_sfm(image_dir: Path, names: list[str], intrinsics: Intrinsics, workdir: Path, sampler: str,
+            options: SfmOptions, centres: np.ndarray | None = None) -> SfmResult:
+    """Features, matching and mapping; the largest model is the result (None when there is none)."""
+    import pycolmap
+
+    options = options.check()
+    matcher = choose_matcher(options.matcher, len(names), sampler)
+    workdir.mkdir(parents=True, exist_ok=True)
+    database = workdir / "database.db"
+    seconds: dict = {}
+    extract_and_match(database, image_dir, names, intrinsics, matcher, options, centres, seconds)
+    sparse = workdir / "sparse"
+    sparse.mkdir(exist_ok=True)
+    start = time.perf_counter()
+    models = _map(database, image_dir, sparse, options)
+    seconds["mapping"] = round(time.perf_counter() - start, 3)
+    ranked = sorted(models.values(), key=lambda rec: rec.num_reg_images(), reverse=True)
+    best = ranked[0] if ranked else None
+    registered = sorted(image.name for image in best.images.values() if image.has_pose) if best else []
+    failed = sorted(set(names) - set(registered))
+    return SfmResult(best, registered, failed, [rec.num_reg_images() for rec in ranked], matcher,
+                     options.mapper, "cuda" if pycolmap.has_cuda else "cpu", seconds)
+
+
+def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions) -> dict:
+    import pycolmap
+
+    if options.mapper == "global":
+        pipeline = pycolmap.GlobalPipelineOptions()
+        pipeline.random_seed = options.seed
+        adjustment = pipeline.mapper.bundle_adjustment
+        adjustment.refine_focal_length = adjustment.refine_principal_point = adjustment.refine_extra_params = False
+        return cancellable(pycolmap.global_mapping, database, image_dir, sparse, options=pipeline)
+    pipeline = pycolmap.IncrementalPipelineOptions()
+    pipeline.random_seed = options.seed
+    pipeline.ba_refine_focal_length = pipeline.ba_refine_principal_point = pipeline.ba_refine_extra_params = False
+    return cancellable(pycolmap.incremental_mapping, database, image_dir, sparse, options=pipeline)
+
+
+def triangulate_known(image_dir: Path, names: list[str], intrinsics: Intrinsics, camera_to_world: list[np.ndarray],
+                      workdir: Path, options: SfmOptions) -> SfmResult:
+    """Features and exhaustive matching, then points triangulated with the exact poses (no pose estimation)."""
+    import pycolmap
+
+    workdir.mkdir(parents=True, exist_ok=True)
+    database = workdir / "database.db"
+    seconds: dict = {}
+    matcher = choose_matcher(options.matcher, len(names), "orbit")
+    extract_and_match(database, image_dir, names, intrinsics, matcher, options,
+                      np.array([pose[:3, 3] for pose in camera_to_world]), seconds)
+    start = time.perf_counter()
+    known = _known_reconstruction(database, names, intrinsics, camera_to_world)
+    out = workdir / "sparse"
+    out.mkdir(exist_ok=True)
+    rec = cancellable(pycolmap.triangulate_points, known, database, image_dir, out)
+    seconds["mapping"] = round(time.perf_counter() - start, 3)
+    return SfmResult(rec, sorted(names), [], [len(names)], matcher, "known poses",
+                     "cuda" if pycolmap.has_cuda else "cpu", seconds)
+
+
+def _known_reconstruction(database: Path, names: list[str], intrinsics: Intrinsics, camera_to_world) -> object:
+    """A model with the database's camera and image ids and the exact poses, without points."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        images = {image.name: image for image in db.read_all_images()}
+        camera = db.read_camera(images[names[0]].camera_id)
+    finally:
+        db.close()
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(camera)
+    for name, pose in zip(names, camera_to_world):
+        world_to_camera = np.linalg.inv(pose)
+        image = pycolmap.Image(name=name, camera_id=camera.camera_id, image_id=images[name].image_id)
+        rec.add_image_with_trivial_frame(image, pycolmap.Rigid3d(world_to_camera[:3, :4]))
+    return rec
+
+
+def cancellable(call: Callable, *args, **kwargs):
+    """Run a long pycolmap call in a worker thread so that Ctrl-C (or SIGTERM, which the CLI turns into
+    KeyboardInterrupt) reaches this thread at once and cancels the call through its token, where the
+    call takes one; without a token the call runs to its end first."""
+    import pycolmap
+
+    if call.__name__ in TAKES_CANCELLATION_TOKEN:
+        kwargs["cancellation_token"] = token = pycolmap.CancellationToken()
+    else:
+        token = None
+    outcome: dict = {}
+
+    def work():
+        try:
+            outcome["value"] = call(*args, **kwargs)
+        except BaseException as error:  # handed to the caller's thread below
+            outcome["error"] = error
+
+    worker = threading.Thread(target=work, daemon=True)
+    worker.start()
+    try:
+        while worker.is_alive():
+            worker.join(0.2)
+    except KeyboardInterrupt:
+        if token is not None:
+            token.cancel()
+        worker.join()
+        raise
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome.get("value")

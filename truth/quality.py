@@ -1,0 +1,77 @@
+"""How good a reconstruction is against the known scene, as ETH3D reports it.
+
+- accuracy: distance of each reconstructed point to the nearest true surface
+  (a bar's nominal surface, or the ground plane), median and 95th percentile;
+- completeness: the share of the *visible* true surface (what the cameras'
+  exact depth saw) with a reconstructed point within the tolerance;
+- F-score: the harmonic mean of the share of points within the tolerance
+  (precision) and the completeness (recall).
+Completeness is also given for the bars alone: they are what a network has
+to find, and the ground outnumbers them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..capture.cameras import Intrinsics
+from ..capture.depth_model import NOISELESS, view_points, voxel_keys
+from .ground_truth import BarDistance
+
+TOLERANCE_M = 0.002
+VISIBLE_SPACING_M = 0.001  # thinning of the visible surface: finer than the tolerance, so it does not bias completeness
+
+
+def surface_distance(points: np.ndarray, bars: BarDistance, ground_z: float | None) -> np.ndarray:
+    """Distance to the nearest true surface: bars, or the ground plane where there is one."""
+    _, to_bars = bars.query(points, exact_within=0.05)
+    if ground_z is None:
+        return to_bars
+    return np.minimum(to_bars, np.abs(points[:, 2] - ground_z))
+
+
+def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intrinsics: Intrinsics,
+                    camera_to_world: list[np.ndarray], box=None) -> tuple[np.ndarray, np.ndarray]:
+    """Exact points of what the cameras saw (from the renderer's depth), thinned on a 1 mm grid;
+    also whether each lies on a bar.
+
+    ``box`` (low, high corners): only what lies inside, the region the sample keeps of every cloud
+    (the bars and a margin, as a user crops a scan).  Ground the cameras saw beyond it is dropped
+    from every reconstruction alike, and counting it as missing would measure the crop, not the
+    reconstruction."""
+    rng = np.random.default_rng(0)  # the noiseless model draws nothing; view_points wants a generator
+    points, on_bar = [], []
+    for depth, instance, pose in zip(depths, instances, camera_to_world):
+        got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
+        seen, pixels = got.points, got.pixels
+        if box is not None:
+            inside = np.all((seen >= box[0]) & (seen <= box[1]), axis=1)
+            seen, pixels = seen[inside], pixels[inside]
+        points.append(seen)
+        on_bar.append(instance[pixels[:, 1], pixels[:, 0]] > 0)
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0, dtype=bool)
+    points, on_bar = np.concatenate(points), np.concatenate(on_bar)
+    _, keep = np.unique(voxel_keys(points, VISIBLE_SPACING_M), return_index=True)
+    return points[keep], on_bar[keep]
+
+
+def quality(points: np.ndarray, visible: np.ndarray, visible_on_bar: np.ndarray, bars: BarDistance,
+            ground_z: float | None, tolerance_m: float = TOLERANCE_M) -> dict:
+    if len(points) == 0:
+        return {"points": 0, "tolerance_mm": tolerance_m * 1000, "accuracy_median_mm": None,
+                "accuracy_p95_mm": None, "precision": 0.0, "completeness": 0.0, "completeness_bars": 0.0,
+                "f_score": 0.0}
+    error = surface_distance(points, bars, ground_z)
+    precision = float((error <= tolerance_m).mean())
+    covered = cKDTree(points).query(visible, distance_upper_bound=tolerance_m, workers=-1)[0] <= tolerance_m
+    completeness = float(covered.mean()) if len(covered) else 0.0
+    bars_covered = float(covered[visible_on_bar].mean()) if visible_on_bar.any() else None
+    f_score = 2 * precision * completeness / (precision + completeness) if precision + completeness else 0.0
+    return {"points": int(len(points)), "tolerance_mm": tolerance_m * 1000,
+            "accuracy_median_mm": round(float(np.median(error)) * 1000, 4),
+            "accuracy_p95_mm": round(float(np.percentile(error, 95)) * 1000, 4),
+            "precision": round(precision, 4), "completeness": round(completeness, 4),
+            "completeness_bars": None if bars_covered is None else round(bars_covered, 4),
+            "f_score": round(f_score, 4)}
