@@ -1,4 +1,5 @@
-"""CPU dense stereo (core/dense_cpu.py) on scenes ray-cast in numpy, where every pixel's depth is known.
+"""CPU dense stereo (recon/dense_cpu.py and the modules it joins) on scenes ray-cast in numpy, where every
+pixel's depth is known.
 
 Scenes: a textured ground plane, and a cylinder lying on it, seen by five 320 x 240 cameras 0.6 m from
 the target, 12 degrees apart (a cross around the reference), focal 0.77 x the image diagonal.  The
