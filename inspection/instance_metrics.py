@@ -372,30 +372,32 @@ def load_prediction(path, n_points: int, label_offset: int = 0) -> Prediction:
 
 
 def _load_ids_npy(path: Path, n_points: int, label_offset: int) -> Prediction:
-    try:
-        ids = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as error:
-        raise UserError(f"{path.name}: not a readable .npy array ({error}); "
-                        "allowed: a 1-D integer array of per-point instance ids") from None
+    ids = _read(path, lambda: np.load(path, allow_pickle=False), "not a readable .npy array",
+                "a 1-D integer array of per-point instance ids")
     return prediction_from_instances(_per_point(ids, path, n_points, "per-point ids", integer=True))
 
 
 def _load_ids_txt(path: Path, n_points: int, label_offset: int) -> Prediction:
-    try:
-        ids = np.loadtxt(path, dtype=np.int64, ndmin=1)
-    except (OSError, ValueError) as error:
-        raise UserError(f"{path.name}: not readable as integers ({error}); "
-                        "allowed: one integer instance id per line") from None
+    ids = _read(path, lambda: np.loadtxt(path, dtype=np.int64, ndmin=1), "not readable as integers",
+                "one integer instance id per line")
     return prediction_from_instances(_per_point(ids, path, n_points, "per-point ids", integer=True))
 
 
-def _load_npz(path: Path, n_points: int, label_offset: int) -> Prediction:
+def _read(path: Path, read, problem: str, allowed: str):
+    """``read()``, with numpy's errors on a malformed file raised as a UserError naming the file."""
     try:
-        with np.load(path, allow_pickle=False) as archive:
-            arrays = {key: archive[key] for key in archive.files}
+        return read()
     except (OSError, ValueError) as error:
-        raise UserError(f"{path.name}: not a readable .npz archive ({error}); "
-                        "allowed: numpy.savez output") from None
+        raise UserError(f"{path.name}: {problem} ({error}); allowed: {allowed}") from None
+
+
+def _npz_arrays(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as archive:
+        return {key: archive[key] for key in archive.files}
+
+
+def _load_npz(path: Path, n_points: int, label_offset: int) -> Prediction:
+    arrays = _read(path, lambda: _npz_arrays(path), "not a readable .npz archive", "numpy.savez output")
     for keys in _ONEFORMER_KEYS:
         if keys[0] in arrays:
             return _oneformer_prediction(arrays, keys, path, n_points, label_offset)

@@ -28,25 +28,39 @@ DATA_MATERIAL = "RebarSynth Data Pass v1"
 IMAGE_FORMATS = {"png": ("PNG", ".png"), "jpeg": ("JPEG", ".jpg")}  # Blender format, file suffix
 
 
+GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI")  # Cycles' compute device types, preferred first
+
+
+def find_gpus() -> tuple[str, list]:
+    """The first of GPU_BACKENDS this Blender offers devices for, and those devices; ("", []) when none.
+
+    Leaves the Cycles preferences set to that backend (to the last one tried when none has a device)."""
+    addon = bpy.context.preferences.addons.get("cycles")
+    if addon is None:
+        return "", []
+    prefs = addon.preferences
+    for kind in GPU_BACKENDS:
+        try:
+            prefs.compute_device_type = kind
+        except TypeError:  # a backend this build of Blender lacks
+            continue
+        prefs.get_devices()
+        gpus = [d for d in prefs.devices if d.type == kind]
+        if gpus:
+            return kind, gpus
+    return "", []
+
+
 def choose_device(scene: bpy.types.Scene) -> str:
     """GPU when Cycles finds one (OptiX, CUDA, HIP, Metal, oneAPI), else the CPU."""
-    addon = bpy.context.preferences.addons.get("cycles")
-    if addon is not None:
-        prefs = addon.preferences
-        for kind in ("OPTIX", "CUDA", "HIP", "METAL", "ONEAPI"):
-            try:
-                prefs.compute_device_type = kind
-            except TypeError:
-                continue
-            prefs.get_devices()
-            gpus = [d for d in prefs.devices if d.type == kind]
-            if gpus:
-                for device in prefs.devices:
-                    device.use = device.type == kind
-                scene.cycles.device = "GPU"
-                return kind
-    scene.cycles.device = "CPU"
-    return "CPU"
+    kind, _ = find_gpus()
+    if not kind:
+        scene.cycles.device = "CPU"
+        return "CPU"
+    for device in bpy.context.preferences.addons["cycles"].preferences.devices:
+        device.use = device.type == kind
+    scene.cycles.device = "GPU"
+    return kind
 
 
 def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPreset, seed: int) -> str:

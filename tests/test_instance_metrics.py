@@ -58,6 +58,14 @@ def _main(result):
     return result["classes"]["main"]
 
 
+def _one_found_whole_one_in_part(whole_score, part_score):
+    """Main-class scores of GT A = points 0-199 and B = 200-399, predicted as all of A (IoU 1) and
+    140 points of B (IoU 140/200 = 0.7)."""
+    gt_instance, gt_semantic = _scene((200, MAIN), (200, MAIN))
+    prediction = _prediction((_block(0, 200), MAIN, whole_score), (_block(200, 140), MAIN, part_score))
+    return _main(evaluate(gt_instance, gt_semantic, prediction, CLASSES))
+
+
 def test_perfect_prediction_scores_100_everywhere():
     gt_instance, gt_semantic = _scene((200, MAIN), (300, MAIN), (150, TIE), (120, 3))
     prediction = prediction_from_instances(gt_instance, gt_semantic)
@@ -74,14 +82,11 @@ def test_perfect_prediction_scores_100_everywhere():
 
 
 def test_lower_iou_on_the_lower_score_costs_the_high_thresholds():
-    # GT A = points 0-199, GT B = 200-399.  Prediction 1 is A (IoU 1, score 0.9);
-    # prediction 2 is 140 points of B (IoU 140/200 = 0.7, score 0.8).
+    # Prediction 1 is A (IoU 1, score 0.9); prediction 2 is 140 points of B (IoU 0.7, score 0.8).
     # IoU 0.50-0.65: both match -> AP 1.  IoU 0.70-0.95 (0.7 is not > 0.7): only the
     # higher-scored matches, prediction 2 is a FP -> AP 0.5.
     # COCO (10): (4 * 1 + 6 * 0.5) / 10 = 0.7; ScanNet (9): (4 + 5 * 0.5) / 9 = 6.5 / 9.
-    gt_instance, gt_semantic = _scene((200, MAIN), (200, MAIN))
-    prediction = _prediction((_block(0, 200), MAIN, 0.9), (_block(200, 140), MAIN, 0.8))
-    main = _main(evaluate(gt_instance, gt_semantic, prediction, CLASSES))
+    main = _one_found_whole_one_in_part(whole_score=0.9, part_score=0.8)
     assert main["ap_coco"] == pytest.approx(70.0, abs=1e-9)
     assert main["ap_scannet"] == pytest.approx(100 * 6.5 / 9, abs=1e-9)
     assert main["ap50"] == pytest.approx(100.0, abs=1e-9)
@@ -93,9 +98,7 @@ def test_false_positive_scoring_above_a_true_positive():
     # As above with the scores swapped: at IoU 0.70-0.95 the unmatched prediction 2
     # (score 0.9) outranks the TP (0.8) -> AP 0.125 (module docstring).
     # COCO: (4 + 6 * 0.125) / 10 = 0.475; ScanNet: (4 + 5 * 0.125) / 9 = 4.625 / 9.
-    gt_instance, gt_semantic = _scene((200, MAIN), (200, MAIN))
-    prediction = _prediction((_block(0, 200), MAIN, 0.8), (_block(200, 140), MAIN, 0.9))
-    main = _main(evaluate(gt_instance, gt_semantic, prediction, CLASSES))
+    main = _one_found_whole_one_in_part(whole_score=0.8, part_score=0.9)
     assert main["ap_coco"] == pytest.approx(47.5, abs=1e-9)
     assert main["ap_scannet"] == pytest.approx(100 * 4.625 / 9, abs=1e-9)
     assert main["ap50"] == pytest.approx(100.0, abs=1e-9)
