@@ -49,9 +49,8 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 
-from ..common.errors import UserError
+from ..common.errors import TagNotFound, UserError
 
 FAMILY = "36h11"
 MARKER_CELLS = 8  # 6 x 6 data cells inside a 1-cell black border
@@ -308,8 +307,11 @@ def _dlt_point(projections: list[np.ndarray], pixels: list[np.ndarray]) -> np.nd
 
 def triangulate(observations: list[tuple[np.ndarray, np.ndarray]], K: np.ndarray) -> np.ndarray:
     """4x3 world corners from (camera_to_world, 4x2 pixel corners) views: DLT, then reprojection refinement."""
+    # scipy.optimize takes 0.1 s to import, and the command line's parser imports this module
+    from scipy.optimize import least_squares
+
     if len(observations) < 2:
-        raise ValueError(f"triangulation needs at least 2 views; got {len(observations)}")
+        raise TagNotFound(f"triangulation needs at least 2 views; got {len(observations)}")
     K = np.asarray(K, dtype=float)
     projections = [projection_matrix(K, pose) for pose, _ in observations]
     pixels = np.array([np.asarray(corners, dtype=float).reshape(4, 2) for _, corners in observations])
@@ -398,8 +400,8 @@ def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: 
     ``images`` are arrays or paths, one per pose in ``camera_to_world`` (the
     reconstruction's poses, any scale).  Views whose corners reproject worse than
     ``max_reprojection_px`` after a first triangulation are dropped (a bad pose
-    or detection) as long as ``min_views`` remain.  ``srgb`` as in ``detect``.  Raises ``UserError`` when the
-    tag is seen in fewer than ``min_views`` images.
+    or detection) as long as ``min_views`` remain.  ``srgb`` as in ``detect``.  Raises ``TagNotFound`` (a data
+    outcome, not a mistake) when the tag is seen in fewer than ``min_views`` images.
     """
     if len(images) != len(camera_to_world):
         raise UserError(f"{len(images)} images but {len(camera_to_world)} poses; need one pose per image",
@@ -416,8 +418,8 @@ def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: 
             indices.append(index)
             observations.append((np.asarray(pose, dtype=float), corners))
     if len(observations) < min_views:
-        raise UserError(f"AprilTag {FAMILY} id {tag_id} was found in {len(observations)} of {len(images)} images; "
-                        f"at least {min_views} views are needed to triangulate it", field="tag_id")
+        raise TagNotFound(f"AprilTag {FAMILY} id {tag_id} was found in {len(observations)} of {len(images)} images; "
+                          f"at least {min_views} views are needed to triangulate it")
 
     corners_model = triangulate(observations, K)
     errors = reprojection_rms(corners_model, observations, K)

@@ -14,6 +14,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..common.errors import UserError
+from ..common.rng import stream
+from ..truth.ground_truth import sample_surface
 
 SAMPLERS = ("orbit", "hemisphere", "walk")
 PHONE_EQUIVALENT_FOCAL_MM = 26.0
@@ -122,15 +124,11 @@ def bar_bounds(bars) -> tuple[np.ndarray, np.ndarray]:
 
 def structure_of(bars, rng: np.random.Generator, samples: int = 20_000) -> Structure:
     """The bounds of analytic bars and points on their surfaces."""
-    from ..truth.ground_truth import sample_surface
-
     return Structure(*bar_bounds(bars), sample_surface(bars, samples, rng=rng).points)
 
 
 def sample_for_seed(seed: int, bars, bar_distance, intrinsics: Intrinsics, settings: "CaptureSettings") -> list[dict]:
     """The cameras of a sample: the same seed streams wherever they are drawn (command line or panel)."""
-    from ..common.rng import stream
-
     structure = structure_of(bars, stream(seed, "cameras", 1))
     return sample_cameras(structure, intrinsics, settings, stream(seed, "cameras"), bar_distance)
 

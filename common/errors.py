@@ -4,7 +4,7 @@
 CLI prints it on one line and exits 2; operators report it.
 
 ``Unusable``: an outcome that is data, not a mistake: a reconstruction that failed, too little steel
-in a scan to register it.  The CLI prints it on one line and exits 3; a dataset records it.
+in a scan to register it, a calibration tag seen in too few images.  The CLI prints it on one line and exits 3; a dataset records it.
 
 Anything else raised is a bug and keeps its traceback: neither type derives from ``ValueError``, so
 no handler written for one of them catches a real ``ValueError`` from numpy or the standard library.
@@ -33,3 +33,7 @@ class ReconstructionFailed(Unusable):
 
 class TooLittleSteel(Unusable):
     """A scan holds too few rebar points to register or inspect it."""
+
+
+class TagNotFound(Unusable):
+    """A calibration tag was seen in too few images to triangulate it."""

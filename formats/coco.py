@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from ..truth.labels import ROLE_CLASS, SEMANTIC_CLASSES
@@ -11,8 +12,7 @@ CATEGORIES = [{"id": c, "name": SEMANTIC_CLASSES[c], "supercategory": "rebar"} f
 
 def annotations(mask: np.ndarray, image_id: int, role_of: dict[int, str], first_id: int) -> list[dict]:
     """One annotation per bar visible in the mask: polygons (outer contours), bbox, area."""
-    import cv2
-    from scipy import ndimage
+    from scipy import ndimage  # heavy to import, and the command line's parser imports this module
 
     out = []
     for index, window in enumerate(ndimage.find_objects(mask)):  # one pass: each bar's bounding box

@@ -18,15 +18,16 @@ from dataclasses import asdict, dataclass
 from typing import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from . import diameter as dia
-from ..model import rebar_tables
-from . import segment, spacing
-from ..recon.align import icp_refine, transform_points
-from ..model.bar_geometry import polyline
-from ..common.errors import UserError
+from . import diameter as dia, segment, spacing
+from ..common.errors import TooLittleSteel, UserError
 from ..common.laps import Laps
+from ..model import rebar_tables
+from ..model.bar_geometry import polyline
 from ..model.spec import bar_models
+from ..recon.align import icp_refine, transform_points
+from ..truth.ground_truth import BarDistance, sample_surface
 
 TIE_ROLES = ("tie", "stirrup")
 SPACED_ROLE_SETS = (("main",), ("distribution",), ("splice",), TIE_ROLES)  # chairs are not spaced
@@ -144,8 +145,6 @@ def _point_status(point_line: np.ndarray, lines: list[MeasuredLine], issues: lis
 # ---------------------------------------------------------------- registration
 
 def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tuple[np.ndarray, dict]:
-    from ..truth.ground_truth import BarDistance, sample_surface
-
     rebar = points[on_rebar]
     enough = len(rebar) >= MIN_REGISTRATION_POINTS
     judged = rebar if enough else points
@@ -156,7 +155,8 @@ def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tu
         return points, {"registered": False, "rebar_share_on_design_bars": round(near, 4),
                         "rebar_points": int(len(rebar))}
     if not enough:
-        raise UserError("the scan holds too few rebar points to register it to the design", field="--scan")
+        raise TooLittleSteel(f"the scan holds {len(rebar)} rebar points, too few to register it to the design "
+                             f"(--register always needs {MIN_REGISTRATION_POINTS})")
     surface = sample_surface(models, density_per_m2=2e5, rng=np.random.default_rng(0)).points
     rng = np.random.default_rng(0)
     probe = rebar[rng.choice(len(rebar), min(len(rebar), 4000), replace=False)]
@@ -212,8 +212,6 @@ def _compose(step: np.ndarray, matrix: np.ndarray) -> np.ndarray:
 
 
 def _nearest(points: np.ndarray, surface: np.ndarray) -> np.ndarray:
-    from scipy.spatial import cKDTree
-
     return cKDTree(surface).query(points, workers=-1)[0]
 
 
@@ -222,11 +220,7 @@ def _nearest(points: np.ndarray, surface: np.ndarray) -> np.ndarray:
 def _candidates(design: dict, candidates) -> tuple:
     """``auto``: the standard series the design's bars come from (JIS/CNS D10-D32 or ASTM #3-#11)."""
     if candidates != "auto":
-        try:
-            return dia.resolve_candidates(candidates)
-        except (KeyError, ValueError) as exc:
-            raise UserError(f"{candidates!r}: {exc}; allowed: cns, astm or designations like D10,D13",
-                            field="--diameters") from None
+        return _chosen_candidates(candidates)
     names = [bar["designation"] for bar in design["bars"]]
     if names and all(n.startswith("#") for n in names):
         return dia.CANDIDATE_SETS["astm"]
@@ -234,6 +228,20 @@ def _candidates(design: dict, candidates) -> tuple:
         return dia.CANDIDATE_SETS["cns"]
     return dia.resolve_candidates([d for d in ("D10", "D13", "D16", "D19", "D22", "D25", "D29", "D32")
                                    if d in rebar_tables.BAR_SIZES])
+
+
+def _chosen_candidates(candidates) -> tuple:
+    """A set name (cns, astm) or a list of designations (or (designation, diameter_mm) pairs)."""
+    allowed = f"allowed: auto, {', '.join(dia.CANDIDATE_SETS)} or designations like D10,D13"
+    if isinstance(candidates, str):
+        if candidates.lower() not in dia.CANDIDATE_SETS:
+            raise UserError(f"{candidates!r} is not a set of sizes; {allowed}", field="--diameters")
+        return dia.CANDIDATE_SETS[candidates.lower()]
+    unknown = [c for c in candidates if isinstance(c, str) and rebar_tables.bar_size(c) is None]
+    if unknown or not candidates:
+        raise UserError(f"{', '.join(map(repr, unknown)) or 'no size'} is not a known bar size; {allowed}",
+                        field="--diameters")
+    return dia.resolve_candidates(candidates)
 
 
 def _measure_line(line_id: int, pts: np.ndarray, candidates) -> MeasuredLine | None:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..formats.staged import staged_file
 from ..model.bar_geometry import polyline
 from ..model.spec import bar_models
 
@@ -14,7 +15,7 @@ OK, BAD, UNSEEN = "#2e9d3a", "#d62728", "#9a9a9a"
 
 
 def plan_view(design: dict, report: dict, path: Path) -> None:
-    import matplotlib
+    import matplotlib  # half a second to import: only when a report is drawn
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -45,10 +46,11 @@ def plan_view(design: dict, report: dict, path: Path) -> None:
     ax.set_title(f"{issues} issue{'s' if issues != 1 else ''}: green within tolerance, red outside; spacings in mm",
                  fontsize=9)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        with staged_file(path, suffix=".png") as temporary:
+            fig.savefig(temporary)
+    finally:
+        plt.close(fig)
 
 
 def _view_axes(points: np.ndarray) -> np.ndarray:

@@ -9,7 +9,6 @@ exact segment-to-segment distance decides.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .bar_geometry import polyline
 
@@ -20,6 +19,10 @@ SAGITTA_M = 1e-5
 
 def interpenetrations(bars, limit: int = 5) -> list[str]:
     """Messages for overlapping bar pairs (at most ``limit``), naming both bars."""
+    # scipy.spatial takes about 0.3 s to import: deferred so that Blender's register, which imports
+    # the spec (and so this module), stays fast
+    from scipy.spatial import cKDTree
+
     starts, ends, owner, arclen = [], [], [], []
     for index, bar in enumerate(bars):
         pts = polyline(list(bar.pieces), CHORD_M, SAGITTA_M)

@@ -22,12 +22,15 @@ import json
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import rebar_tables
+from .bar_geometry import polyline
+from .collisions import interpenetrations
+from .spec import DEFECT_KINDS as KINDS, bar_models, check, default_ribs
 from ..common.errors import UserError
 from ..common.rng import stream
 
-KINDS = ("shift", "diameter", "missing", "tie")
 REQUEST_FIELDS = {"shift": ("type", "bar", "by_m", "offset_m"), "diameter": ("type", "bar", "designation"),
                   "missing": ("type", "bar"), "tie": ("type", "bar", "by_m")}
 SHIFT_SHARE_OF_SPACING = 0.3  # a drawn shift: clearly a spacing error, still clear of the neighbours
@@ -61,8 +64,6 @@ def apply(spec: dict, requests: list[dict]) -> dict:
     """The as-built spec: ``spec`` with the requested defects, each recorded in ``spec["defects"]``.
 
     Each defect is checked as it is applied, so an error names the defect that caused it."""
-    from . import spec as spec_mod
-
     built = copy.deepcopy(spec)
     built["defects"] = list(built.get("defects") or [])
     rng = stream(spec["seed"], "defects", 1)
@@ -79,7 +80,7 @@ def apply(spec: dict, requests: list[dict]) -> dict:
         record = _APPLY[kind](built, request, rng, used, field)
         used.add(record["bar"])
         built["defects"].append(record)
-    return spec_mod.check(built)
+    return check(built)
 
 
 def design_of(spec: dict) -> dict:
@@ -158,8 +159,6 @@ def _on_requested_or_drawn_bar(spec, request, rng, used, field, attempt) -> dict
 
 def _resize(spec: dict, bar: dict, designation, field: str) -> dict:
     """Another size; a thicker bar moves away from the bars it rests on, so it still only touches them."""
-    from .spec import default_ribs
-
     size = rebar_tables.bar_size(designation) if isinstance(designation, str) else None
     if size is None or designation == bar["designation"]:
         raise UserError(f"{designation!r} is not another standard size; allowed: "
@@ -175,9 +174,6 @@ def _resize(spec: dict, bar: dict, designation, field: str) -> dict:
 
 
 def _refuse_overlaps(spec: dict, bar: dict, field: str) -> None:
-    from .collisions import interpenetrations
-    from .spec import bar_models
-
     overlaps = interpenetrations(bar_models(spec), limit=1)
     if overlaps:
         raise UserError(f"this defect makes bar {bar['id']} overlap a neighbour ({overlaps[0]}); allowed: a "
@@ -185,11 +181,6 @@ def _refuse_overlaps(spec: dict, bar: dict, field: str) -> None:
 
 
 def _away_from_contacts(spec: dict, bar: dict) -> np.ndarray:
-    from scipy.spatial import cKDTree
-
-    from .bar_geometry import polyline
-    from .spec import bar_models
-
     models = {m.id: m for m in bar_models(spec)}
     mine = polyline(list(models[bar["id"]].pieces), 0.005, 1e-5)
     push = np.zeros(3)

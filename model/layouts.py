@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import rebar_tables
+from . import appearance, rebar_tables, spec as spec_mod
 from .bar_geometry import unit
 from ..common.errors import UserError
 from ..common.rng import stream
@@ -183,8 +183,6 @@ def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of
 
     ``ground_type`` and ``lighting_type`` force a choice the seed would otherwise make.
     """
-    from . import appearance, spec as spec_mod
-
     if level_of_detail not in LOD_LEVELS:
         raise UserError(f"{level_of_detail!r} is not allowed; allowed: {', '.join(LOD_LEVELS)}",
                         field="geometry.level_of_detail")

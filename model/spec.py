@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bar_geometry, rebar_tables
+from . import appearance, bar_geometry, rebar_tables
+from .collisions import interpenetrations
 from ..common.errors import UserError
 
 SCHEMA = "rebar_synth/spec"
@@ -26,6 +27,7 @@ RIB_TYPES = ("plain", "transverse", "bamboo", "helical")
 LOD_LEVELS = ("auto", "plain", "coarse", "full")
 GROUND_TYPES = ("concrete", "plywood", "soil", "none")
 LIGHTING_TYPES = ("hdri", "sky")
+DEFECT_KINDS = ("shift", "diameter", "missing", "tie")  # what model/defects.py injects and records
 MAX_BARS = 10_000
 MAX_EXTENT_M = 100.0
 MAX_DIAMETER_MM = 100.0
@@ -109,8 +111,6 @@ def normalize(spec: dict) -> dict:
         out["geometry"].setdefault("level_of_detail", "auto")
         out["geometry"].setdefault("target_gsd_mm", DEFAULT_GSD_MM)
     seed = out["seed"] if isinstance(out["seed"], int) and out["seed"] >= 0 else 0
-    from . import appearance  # late: appearance draws from the spec's seed streams
-
     out.setdefault("appearance", appearance.random_steel_defaults(seed))
     out.setdefault("lighting", appearance.random_lighting(seed))
     out.setdefault("ground", appearance.random_ground(seed))
@@ -131,8 +131,6 @@ def normalize(spec: dict) -> dict:
 
 
 def _normalize_bar(bar: dict, seed: int) -> None:
-    from . import appearance
-
     size = rebar_tables.bar_size(bar.get("designation")) if isinstance(bar.get("designation"), str) else None
     if "diameter_mm" not in bar and size:
         bar["diameter_mm"] = size.diameter_mm
@@ -197,8 +195,6 @@ def problems(spec: dict) -> list[str]:
                 errs.append(f"bars[{i}].id: {bar_id} is already used by bars[{seen[bar_id]}]; ids must be unique")
             seen.setdefault(bar_id, i)
     if len(errs) == bar_errs_before:
-        from .collisions import interpenetrations
-
         errs.extend(interpenetrations(bar_models(spec)))
     return errs
 
@@ -257,9 +253,7 @@ def _check_markers(markers, errs: list[str]) -> None:
 
 
 def _check_defects(defects, errs: list[str]) -> None:
-    """Recorded defects (core/defects.py writes them): the truth an inspection is scored against."""
-    from .defects import KINDS
-
+    """Recorded defects (model/defects.py writes them): the truth an inspection is scored against."""
     if not isinstance(defects, list):
         errs.append("defects: must be a list of recorded defects")
         return
@@ -267,7 +261,7 @@ def _check_defects(defects, errs: list[str]) -> None:
         if not isinstance(record, dict):
             errs.append(f"defects[{i}]: must be a JSON object")
             continue
-        _choice(record.get("type"), f"defects[{i}].type", KINDS, errs)
+        _choice(record.get("type"), f"defects[{i}].type", DEFECT_KINDS, errs)
         if not isinstance(record.get("bar"), int) or isinstance(record.get("bar"), bool):
             errs.append(f"defects[{i}].bar: {record.get('bar')!r} is not allowed; allowed: a bar id")
 

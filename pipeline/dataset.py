@@ -11,7 +11,7 @@ Afterwards the dataset files are derived from the samples:
   command write the same dataset.json.
 - OneFormer3D / mmdet3d (S3DIS-style): ``points/<name>.bin`` float32 (N, 6) x y z r g b (colours 0-255),
   ``instance_mask/<name>.bin`` int64 (bar id, 0 = not rebar), ``semantic_mask/<name>.bin`` int64
-  (core/labels.py SEMANTIC_CLASSES), and ``rebar_infos_<split>.pkl`` in the mmdet3d v2 layout.
+  (truth/labels.py SEMANTIC_CLASSES), and ``rebar_infos_<split>.pkl`` in the mmdet3d v2 layout.
 - COCO: ``coco_<split>.json`` with every view's instance annotations.
 """
 
@@ -21,6 +21,7 @@ import hashlib
 import json
 import os
 import pickle
+import shutil
 import subprocess
 import sys
 import threading
@@ -28,9 +29,12 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from ..formats import ply
+from .sample import software_versions
 from ..common.errors import UserError
+from ..formats import ply
+from ..formats.staged import write_text
 from ..truth.labels import SEMANTIC_CLASSES
 
 SCHEMA = "rebar_synth/dataset"
@@ -53,8 +57,6 @@ def sample_name(seed: int) -> str:
 def run_dataset(out: Path, count: int, seed: int, sample_args: list[str], workers: int = 1, split: float = 0.8,
                 progress_file: Path | None = None, show_progress: bool = True) -> dict:
     """Make (or complete) the dataset; returns the dataset.json document."""
-    from tqdm import tqdm
-
     if not 1 <= count <= 100_000:
         raise UserError(f"{count} is not allowed; allowed: 1 to 100000 samples", field="--count")
     if not 1 <= workers <= 64:
@@ -120,8 +122,6 @@ def run_dataset(out: Path, count: int, seed: int, sample_args: list[str], worker
 
 
 def _remove_stale_staging(samples_dir: Path) -> None:
-    import shutil
-
     for stale in samples_dir.glob(".*.partial-*"):
         shutil.rmtree(stale, ignore_errors=True)
 
@@ -129,15 +129,11 @@ def _remove_stale_staging(samples_dir: Path) -> None:
 def _write_progress(path: Path | None, done: int, total: int, failed: int, state: str) -> None:
     if path is None:
         return
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"done": done, "total": total, "failed": failed, "state": state}))
-    os.replace(tmp, path)
+    write_text(path, json.dumps({"done": done, "total": total, "failed": failed, "state": state}))
 
 
 def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float, seed: int,
             sample_args: list[str]) -> dict:
-    from .sample import software_versions
-
     status = {s: _sample_status(out / "samples" / sample_name(s)) for s in seeds}
     ok = [s for s in seeds if status[s][0] == "ok"]
     order = np.random.default_rng(seed).permutation(len(ok))
@@ -165,9 +161,7 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
                     "coco": [f"coco_{k}.json" for k in splits]},
         "software": _sample_software(out, ok) or software_versions(),
     }
-    tmp = out / "dataset.json.tmp"
-    tmp.write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, out / "dataset.json")
+    write_text(out / "dataset.json", json.dumps(document, indent=1) + "\n")
     return document
 
 

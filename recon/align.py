@@ -65,7 +65,7 @@ def camera_centres(reconstruction) -> dict[str, np.ndarray]:
 
 def align_to_cameras(reconstruction, true_poses: dict[str, np.ndarray]) -> Alignment | None:
     """Similarity that takes the model's cameras onto the true ones; None when RANSAC finds none."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     model = camera_poses(reconstruction)
     names = sorted(name for name in model if name in true_poses)
@@ -115,7 +115,7 @@ def transform_points(matrix: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def apply(reconstruction, matrix: np.ndarray) -> None:
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     reconstruction.transform(pycolmap.Sim3d(matrix))
 

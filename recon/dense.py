@@ -2,7 +2,7 @@
 
 Backends: pycolmap's PatchMatch stereo where this pycolmap has CUDA (the
 ``pycolmap-cuda12`` package), else the CPU multi-view plane sweep of
-core/dense_cpu.py.  Either way the maps land in the workspace in COLMAP's
+recon/dense_cpu.py.  Either way the maps land in the workspace in COLMAP's
 format and pycolmap's CPU stereo fusion merges them, checking every point
 against its neighbours' depth, reprojection and normal.
 
@@ -20,8 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import cv2
 import numpy as np
 
+from . import dense_cpu
+from .align import camera_poses
 from .sfm import cancellable, quiet_logs
 
 BACKENDS = ("auto", "cuda", "cpu")
@@ -48,7 +51,7 @@ class FusionOptions:
     max_normal_error_deg: float | None = None  # None: off for the CPU backend, COLMAP's 10 for PatchMatch
 
     def pycolmap(self, backend: str):
-        import pycolmap
+        import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
         options = pycolmap.StereoFusionOptions()
         options.min_num_pixels = self.min_num_pixels
@@ -71,7 +74,7 @@ class DenseResult:
 
 
 def choose_backend(requested: str = "auto") -> str:
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     if requested == "auto":
         return "cuda" if pycolmap.has_cuda else "cpu"
@@ -80,7 +83,7 @@ def choose_backend(requested: str = "auto") -> str:
 
 def make_workspace(reconstruction, image_dir: Path, workspace: Path) -> Path:
     """COLMAP's dense layout (images/, sparse/, stereo/) for the registered images."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     sparse = workspace.parent / f"{workspace.name}-sparse-input"
     sparse.mkdir(parents=True, exist_ok=True)
@@ -92,7 +95,7 @@ def make_workspace(reconstruction, image_dir: Path, workspace: Path) -> Path:
 def reconstruct(workspace: Path, backend: str, stereo_options=None, fusion: FusionOptions = FusionOptions(),
                 progress: Callable[[int, int], None] | None = None) -> DenseResult:
     """Depth maps by ``backend``, then fusion; returns the fused points with their colours."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     quiet_logs()
     seconds = {}
@@ -129,18 +132,13 @@ def _shift_principal_points(workspace: Path, reconstruction) -> None:
 
 def registered_views(reconstruction) -> list:
     """(name, K, camera_to_world) of each registered image, by name."""
-    from .align import camera_poses
-
     poses = camera_poses(reconstruction)
     return [(name, reconstruction.cameras[reconstruction.find_image_with_name(name).camera_id].calibration_matrix(),
              poses[name]) for name in sorted(poses)]
 
 
 def _cpu_depth_maps(workspace: Path, reconstruction, stereo_options, progress) -> None:
-    import cv2
-    import pycolmap
-
-    from . import dense_cpu
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     views = registered_views(reconstruction)
     images = [cv2.imread(str(workspace / "images" / name), cv2.IMREAD_COLOR)[..., ::-1] for name, _, _ in views]

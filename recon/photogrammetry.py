@@ -25,8 +25,9 @@ from typing import Callable
 import numpy as np
 
 from . import align, dense, sfm
+from ..capture import apriltag
 from ..capture.cameras import Intrinsics
-from ..common.errors import ReconstructionFailed, UserError
+from ..common.errors import ReconstructionFailed, TagNotFound, UserError
 
 POSE_SOURCES = ("gt-align", "apriltag", "known")
 MAX_CAMERA_RMSE_MM = 20.0  # beyond, the model is wrong however many images it registered
@@ -48,7 +49,7 @@ class PhotogrammetryOptions:
             raise UserError(f"{self.dense_backend!r} is not a dense backend; allowed: {', '.join(dense.BACKENDS)}",
                             field="--dense-backend")
         if self.dense_backend == "cuda":
-            import pycolmap
+            import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
             if not pycolmap.has_cuda:
                 raise UserError("this pycolmap has no CUDA (pip install pycolmap-cuda12 on a CUDA machine); "
@@ -152,13 +153,11 @@ def _pose_source_alignment(reconstruction, options, true_poses, image_dir, intri
 def _apriltag_alignment(reconstruction, image_dir, intrinsics, marker, truth, details) -> np.ndarray | None:
     """The similarity the tag alone gives (None, with the reason recorded, when it cannot); with a
     camera-centre alignment at hand, the tag's scale error against it is recorded as well."""
-    from ..capture import apriltag
-
     views = dense.registered_views(reconstruction)
     try:
         calibration = apriltag.calibrate([image_dir / name for name, _, _ in views], intrinsics.matrix,
                                          [pose for _, _, pose in views], marker["id"], marker["size_m"])
-    except ValueError as error:
+    except TagNotFound as error:
         details["apriltag"] = {"error": str(error)}
         return None
     true_corners = apriltag.tag_corners_world(np.array(marker["center_m"]), marker["size_m"],

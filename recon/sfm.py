@@ -82,21 +82,21 @@ def choose_matcher(requested: str, views: int, sampler: str) -> str:
 
 def device():
     """CUDA SIFT and matching where this pycolmap has it, else the CPU."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     return pycolmap.Device.cuda if pycolmap.has_cuda else pycolmap.Device.cpu
 
 
 def quiet_logs() -> None:
     """pycolmap logs every image at INFO to stderr; warnings and errors still show."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     pycolmap.logging.minloglevel = 1
 
 
 def extract_and_match(database: Path, image_dir: Path, names: list[str], intrinsics: Intrinsics, matcher: str,
                       options: SfmOptions, centres: np.ndarray | None, seconds: dict) -> None:
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     quiet_logs()
     reader = pycolmap.ImageReaderOptions(
@@ -125,7 +125,7 @@ def extract_and_match(database: Path, image_dir: Path, names: list[str], intrins
 
 
 def _write_position_priors(database: Path, names: list[str], centres: np.ndarray) -> None:
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     db = pycolmap.Database.open(database)
     try:
@@ -142,7 +142,7 @@ def _write_position_priors(database: Path, names: list[str], centres: np.ndarray
 def run_sfm(image_dir: Path, names: list[str], intrinsics: Intrinsics, workdir: Path, sampler: str,
             options: SfmOptions, centres: np.ndarray | None = None) -> SfmResult:
     """Features, matching and mapping; the largest model is the result (None when there is none)."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     options = options.check()
     matcher = choose_matcher(options.matcher, len(names), sampler)
@@ -164,7 +164,7 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: Intrinsics, workdir: 
 
 
 def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions) -> dict:
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     if options.mapper == "global":
         pipeline = pycolmap.GlobalPipelineOptions()
@@ -181,7 +181,7 @@ def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions) -> 
 def triangulate_known(image_dir: Path, names: list[str], intrinsics: Intrinsics, camera_to_world: list[np.ndarray],
                       workdir: Path, options: SfmOptions) -> SfmResult:
     """Features and exhaustive matching, then points triangulated with the exact poses (no pose estimation)."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     workdir.mkdir(parents=True, exist_ok=True)
     database = workdir / "database.db"
@@ -201,7 +201,7 @@ def triangulate_known(image_dir: Path, names: list[str], intrinsics: Intrinsics,
 
 def _known_reconstruction(database: Path, names: list[str], intrinsics: Intrinsics, camera_to_world) -> object:
     """A model with the database's camera and image ids and the exact poses, without points."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     db = pycolmap.Database.open(database)
     try:
@@ -222,7 +222,7 @@ def cancellable(call: Callable, *args, **kwargs):
     """Run a long pycolmap call in a worker thread so that Ctrl-C (or SIGTERM, which the CLI turns into
     KeyboardInterrupt) reaches this thread at once and cancels the call through its token, where the
     call takes one; without a token the call runs to its end first."""
-    import pycolmap
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     if call.__name__ in TAKES_CANCELLATION_TOKEN:
         kwargs["cancellation_token"] = token = pycolmap.CancellationToken()

@@ -139,7 +139,7 @@ def test_the_blender_entry_script_runs_the_same_command_line(tmp_path):
     (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": 48, "images": False}),
 ])
 def test_quality_presets_fill_only_what_was_not_given(extra, expected):
-    from rebar_synth.cli.main import build_parser, sample_options
+    from rebar_synth.cli.parser import build_parser, sample_options
 
     options = sample_options(build_parser().parse_args(["sample", "--out", "x", *extra]))
     for name, value in expected.items():

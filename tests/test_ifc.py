@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rebar_synth.model import bar_geometry, layouts, spec
-from rebar_synth.formats import ifc
+from rebar_synth.formats import ifc_read, ifc_write
 from rebar_synth.common.errors import UserError
 
 TOLERANCE_M = 1e-4  # 0.1 mm
@@ -55,7 +55,7 @@ def exported(tmp_path_factory):
         if layout not in done:
             original = spec.check(layouts.make_spec(layout, 0))
             path = tmp_path_factory.mktemp(layout) / f"{layout}.ifc"
-            ifc.export_spec(original, path)
+            ifc_write.export_spec(original, path)
             done[layout] = original, path
         return done[layout]
     return export
@@ -71,7 +71,7 @@ def column(exported):
 @pytest.mark.parametrize("layout", ["slab", "column"])
 def test_round_trip_keeps_bars(exported, layout):
     original, path = exported(layout)
-    design = ifc.read_design(path)
+    design = ifc_read.read_design(path)
 
     vertex_error, radius_error = round_trip_errors(original, design)
     assert vertex_error < TOLERANCE_M
@@ -104,13 +104,13 @@ def bow_of_arcs(inside_radius_m: float, turn: float, bends: int) -> dict:
 def test_bow_of_arcs_alone_round_trips(tmp_path):
     original = spec.check(bow_of_arcs(5.0, 0.1, 4))
     path = tmp_path / "bow.ifc"
-    ifc.export_spec(original, path)
+    ifc_write.export_spec(original, path)
     model = ifcopenshell.open(path)  # entities live only as long as their file
     (element,) = model.by_type("IfcReinforcingBar")
     segments = element.Representation.Representations[0].Items[0].Directrix.Segments
     assert [s.is_a() for s in segments] == ["IfcArcIndex"] * 4
 
-    design = ifc.read_design(path)
+    design = ifc_read.read_design(path)
     vertex_error, radius_error = round_trip_errors(original, design)
     assert vertex_error < TOLERANCE_M and radius_error < TOLERANCE_M
     spec.check(as_spec(design))  # the recovered bends still fit their segments
@@ -181,7 +181,7 @@ def test_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
 
     monkeypatch.setattr(ifcopenshell.file, "write", half_write)
     with pytest.raises(OSError, match="disk full"):
-        ifc.export_spec(spec.check(layouts.make_spec("column", 0)), path)
+        ifc_write.export_spec(spec.check(layouts.make_spec("column", 0)), path)
     assert path.read_text() == "old contents"
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
 
@@ -235,7 +235,7 @@ def test_millimetre_file_with_placed_bar_reads_in_metres(tmp_path):
     path = tmp_path / "mm.ifc"
     model.write(str(path))
 
-    (bar,) = ifc.read_design(path)["bars"]
+    (bar,) = ifc_read.read_design(path)["bars"]
     assert (bar["id"], bar["role"], bar["diameter_mm"]) == (7, "tie", 16.0)
     assert bar["designation"] in ("#5", "D16")  # the standard sizes nearest 16 mm (15.9 mm)
     np.testing.assert_allclose(bar["centerline_m"], [[1.0, 2.0, 0.5], [1.0, 2.5, 0.5], [0.7, 2.5, 0.5]],
@@ -254,7 +254,7 @@ def test_ifc2x3_polyline_bar_gets_its_role_minimum_bend(tmp_path):
     path = tmp_path / "old.ifc"
     model.write(str(path))
 
-    design = ifc.read_design(path)
+    design = ifc_read.read_design(path)
     (bar,) = design["bars"]
     assert (bar["id"], bar["role"], bar["diameter_mm"]) == (1, "tie", 12.0)
     np.testing.assert_allclose(bar["centerline_m"], [[0, 0, 0], [0.4, 0, 0], [0.4, 0, 0.3]], atol=1e-12)
@@ -269,7 +269,7 @@ def test_file_without_bars_is_refused(tmp_path):
     path = tmp_path / "x.ifc"
     foreign_model("IFC4").write(str(path))
     with pytest.raises(UserError) as caught:
-        ifc.read_design(path)
+        ifc_read.read_design(path)
     assert str(caught.value) == f"'{path}' holds no IfcReinforcingBar; a design needs at least one bar"
 
 
@@ -277,13 +277,13 @@ def test_non_ifc_file_is_refused(tmp_path):
     path = tmp_path / "notes.ifc"
     path.write_text("not a model\n")
     with pytest.raises(UserError, match=r"'.*notes\.ifc' is not an IFC file ifcopenshell can read"):
-        ifc.read_design(path)
+        ifc_read.read_design(path)
 
 
 def test_missing_file_is_refused(tmp_path):
     path = tmp_path / "absent.ifc"
     with pytest.raises(UserError) as caught:
-        ifc.read_design(path)
+        ifc_read.read_design(path)
     assert str(caught.value) == f"no such file '{path}'"
 
 
@@ -298,7 +298,7 @@ def test_bar_that_is_not_a_swept_disk_is_named(tmp_path):
     path = tmp_path / "extruded.ifc"
     model.write(str(path))
     with pytest.raises(UserError) as caught:
-        ifc.read_design(path)
+        ifc_read.read_design(path)
     message = str(caught.value)
     assert f"IfcReinforcingBar #{element.id()} 'B1'" in message
     assert "body is IfcExtrudedAreaSolid; supported: one IfcSweptDiskSolid" in message
@@ -309,7 +309,7 @@ def test_invalid_spec_is_not_exported(tmp_path):
     bad = spec.check(layouts.make_spec("column", 0))
     bad["bars"][0]["designation"] = "D99"
     with pytest.raises(UserError, match="designation"):
-        ifc.export_spec(bad, tmp_path / "bad.ifc")
+        ifc_write.export_spec(bad, tmp_path / "bad.ifc")
     assert not any(tmp_path.iterdir())
 
 
@@ -318,11 +318,11 @@ def test_plain_bars_keep_their_surface(tmp_path, valid_spec):
     valid_spec["bars"][0]["ribs"] = {"type": "plain"}
     original = spec.check(valid_spec)
     path = tmp_path / "plain.ifc"
-    ifc.export_spec(original, path)
+    ifc_write.export_spec(original, path)
     model = ifcopenshell.open(path)  # entities live only as long as their file
     surfaces = {e.Tag: ifcopenshell.util.element.get_type(e).BarSurface for e in model.by_type("IfcReinforcingBar")}
     assert surfaces == {"1": "PLAIN", "2": "TEXTURED", "3": "TEXTURED"}
-    design = ifc.read_design(path)
+    design = ifc_read.read_design(path)
     assert [b.get("ribs", {}).get("type") for b in design["bars"]] == ["plain", None, None]
     assert spec.check(as_spec(design))["bars"][0]["ribs"]["type"] == "plain"
     assert max(round_trip_errors(original, design)) < TOLERANCE_M

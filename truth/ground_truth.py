@@ -12,8 +12,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from ..model import lod
 from ..model.bar_geometry import Arc, Line, unit
 from ..model.spec import ROLES, BarModel
 
@@ -34,8 +34,6 @@ def rib_tolerance(bars: list[BarModel], level: str | None = None, gsd: float | N
 
     With a level of detail (and GSD), only ribs that level models as geometry count.
     """
-    from ..model import lod
-
     def modelled(bar: BarModel) -> bool:
         if bar.rib_type == "plain":
             return False
@@ -143,6 +141,10 @@ class BarDistance:
     STAGES = (6, 32)  # neighbours asked for; points left uncertain move to the next stage
 
     def __init__(self, bars: list[BarModel]):
+        # scipy.spatial takes about 0.3 s to import: deferred so that Blender's register, which imports
+        # the camera samplers (and so this module), stays fast
+        from scipy.spatial import cKDTree
+
         self.bars = bars
         rows = []
         for index, bar in enumerate(bars):
@@ -266,7 +268,7 @@ class BarDistance:
 
         Cells of half the radius: the distance transform over them costs a few hundredths of a second.
         """
-        from scipy import ndimage
+        from scipy import ndimage  # heavy to import: deferred, like cKDTree above, for Blender's register
 
         cell = max(radius / 2, 0.004)
         grow = int(np.ceil(radius / cell)) + 1  # a gap of (grow - 1) cells is at least radius

@@ -1,0 +1,249 @@
+"""What each command does, once its arguments are parsed: one ``cmd_<name>(args) -> exit code`` each.
+
+Some commands import their domain module inside the function, as it costs start-up time every other
+command would pay: segmentation brings scikit-learn (about a second), IFC ifcopenshell (0.3 s), the
+benchmarks their suites, and the scene bpy (seconds, and Blender's add-ons).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from .parser import EXTENSION_DIR, forwarded_sample_arguments, make_spec_from_args, parse_params, sample_options
+from ..common.errors import UserError
+from ..formats import ply
+from ..formats.staged import staged_file, staged_folder, write_text
+from ..inspection import instance_metrics
+from ..model import layouts, spec as spec_mod
+from ..model.appearance import hdri_files
+from ..pipeline.dataset import run_dataset
+from ..pipeline.sample import run_sample
+from ..pipeline.sweep import FACTORS, run_sweep, summary
+
+EXIT_USER_ERROR = 2
+EXIT_UNUSABLE = 3  # a data outcome: a failed reconstruction (the sample folder holds the capture and the reason)
+
+
+def cmd_generate(args) -> int:
+    if args.seed < 0 or args.seed >= 2**32:
+        raise UserError(f"{args.seed} is out of range; allowed: 0 to {2**32 - 1}", field="--seed")
+    document = make_spec_from_args(args)
+    with staged_folder(args.out) as staging:
+        (staging / "spec.json").write_text(spec_mod.dumps(document), encoding="utf-8")
+        if not args.no_blend:
+            from ..scene import interrupts  # the scene is bpy: see the module docstring
+
+            with interrupts.deferred():  # importing bpy registers add-ons, which swallow Ctrl-C
+                from ..scene import files
+
+            files.build_and_save(document, staging / "scene.blend", EXTENSION_DIR / "assets")
+    print(f"wrote {args.out / 'spec.json'}" + ("" if args.no_blend else f" and {args.out / 'scene.blend'}")
+          + f" ({len(document['bars'])} bars, layout {document['layout']['rule']}, seed {document['seed']})")
+    return 0
+
+
+def cmd_sample(args) -> int:
+    options = sample_options(args)
+    document = make_spec_from_args(args)
+    with tqdm(desc="sample", bar_format="{desc}: {elapsed} {postfix}", leave=False, disable=None) as bar:
+        metrics = run_sample(document, options, args.out, progress=lambda what: bar.set_postfix_str(what))
+    if metrics["status"] == "failed":
+        print(f"failed: {metrics['reason']} (wrote {args.out} without points; see its metrics.json)",
+              file=sys.stderr)
+        return EXIT_UNUSABLE
+    labels = metrics["labels"]
+    print(f"wrote {args.out}: {metrics['points']:,} points ({labels['rebar_points']:,} on {labels['instances']} bars), "
+          f"{options.views} views, mode {options.mode}, {metrics['total_seconds']:.1f} s")
+    return 0
+
+
+def cmd_dataset(args) -> int:
+    sample_options(args)  # fail on a bad option before any worker starts
+    hdri_files(args.hdri_dir)
+    for name, value in parse_params(args.param).items():
+        layouts.resolve_params(args.layout, args.seed, {name: value})
+    document = run_dataset(args.out, args.count, args.seed, forwarded_sample_arguments(args), workers=args.workers,
+                           split=args.split, progress_file=args.progress_file)
+    ok = sum(s["status"] == "ok" for s in document["samples"])
+    print(f"wrote {args.out}: {ok} of {args.count} samples ({len(document['splits']['train'])} train, "
+          f"{len(document['splits']['val'])} val)" + (f", {args.count - ok} failed" if ok < args.count else ""))
+    return 0 if ok == args.count else 1
+
+
+def cmd_sweep(args) -> int:
+    sample_options(args)
+    hdri_files(args.hdri_dir)
+    values = [v.strip() for v in (args.values or FACTORS[args.factor][1]).split(",") if v.strip()]
+    if not values:
+        raise UserError(f"{args.values!r} holds no values; allowed: comma-separated values", field="--values")
+    rows = run_sweep(args.out, args.factor, values, args.seeds, args.seed, forwarded_sample_arguments(args))
+    for line in summary(values, rows):
+        accuracy = "-" if line["accuracy_median_mm"] is None else f"{line['accuracy_median_mm']:.2f} mm"
+        print(f"{args.factor} {line['value']}: {line['success_rate']:.0%} of {line['runs']} ok, median accuracy "
+              f"{accuracy}" + (f"; failures: {'; '.join(line['reasons'])}" if line["reasons"] else ""))
+    print(f"wrote {args.out / f'sweep_{args.factor}.csv'} and {args.out / f'sweep_{args.factor}.png'}")
+    return 0
+
+
+def _points_file(path: Path, field: str) -> Path:
+    """A sample folder's points.ply, or a .ply file."""
+    file = path / "points.ply" if path.is_dir() else path
+    if not file.is_file():
+        where = f"'{path}' holds no points.ply" if path.is_dir() else f"no such file '{path}'"
+        raise UserError(f"{where}; allowed: a sample folder with points.ply (a failed sample has none) or a .ply file",
+                        field=field)
+    return file
+
+
+def cmd_evaluate(args) -> int:
+    data = ply.read(_points_file(args.sample, "--sample"))
+    prediction = instance_metrics.load_prediction(args.pred, len(data))
+    result = instance_metrics.evaluate(data["instance"], data["semantic"], prediction,
+                                       instance_metrics.PRODUCT_CLASSES, min_region_size=args.min_region_size)
+    if args.out:
+        _write_json(args.out, result)
+    overall = result["all"]
+    print("all bars: " + ", ".join(f"{k} {'-' if overall[k] is None else f'{overall[k]:.1f}'}"
+                                   for k in ("ap_coco", "ap_scannet", "ap50", "ap25", "precision50", "recall50"))
+          + (f" (wrote {args.out})" if args.out else ""))
+    return 0
+
+
+def cmd_segment(args) -> int:
+    from ..inspection import segment  # scikit-learn: see the module docstring
+
+    if args.out.suffix != ".npz":
+        raise UserError(f"'{args.out}' must end in .npz", field="--out")
+    points = ply.read_xyz(_points_file(args.sample, "--sample"))
+    result = segment.segment(points)
+    ids = np.array(sorted(result.scores), dtype=np.int64)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with staged_file(args.out, suffix=".npz") as temporary:
+        np.savez_compressed(temporary, instance=result.instance.astype(np.int64), line=result.line.astype(np.int64),
+                            score_ids=ids, score_values=np.array([result.scores[i] for i in ids]))
+    print(f"wrote {args.out}: {len(ids)} bar instances from {len(result.lines)} line instances, "
+          f"{int((result.instance > 0).sum()):,} of {len(points):,} points ({sum(result.seconds.values()):.1f} s)")
+    return 0
+
+
+def load_design(path: Path) -> dict:
+    if path.suffix.lower() == ".ifc":
+        from ..formats import ifc_read  # ifcopenshell: see the module docstring
+
+        return spec_mod.check(ifc_read.read_design(path))
+    return spec_mod.check(spec_mod.load(path))
+
+
+def cmd_inspect(args) -> int:
+    from ..inspection import design_check, report_plot  # scikit-learn: see the module docstring
+
+    design = load_design(args.design)
+    points = ply.read_xyz(_points_file(args.scan, "--scan"))
+    tolerances = design_check.Tolerances(spacing_mm=args.spacing_tolerance_mm,
+                                         spacing_ratio=args.spacing_tolerance_ratio,
+                                         tie_share_of_member=args.tie_tolerance_share).check()
+    candidates = args.diameters if args.diameters in ("auto", "cns", "astm") else args.diameters.split(",")
+    with tqdm(total=100, desc="inspect", leave=False, disable=None) as bar:
+        def progress(what, share):
+            bar.set_postfix_str(what)
+            bar.update(int(share * 100) - bar.n)
+            if args.progress_file:
+                write_text(args.progress_file, json.dumps({"stage": what, "share": share}))
+
+        result = design_check.inspect(design, points, tolerances, candidates, args.register, progress)
+    report = {"design": str(args.design), "scan": str(args.scan)} | result.report
+    with staged_folder(args.out) as staging:
+        _write_json(staging / "report.json", report)
+        np.save(staging / "point_status.npy", result.point_status)
+        report_plot.plan_view(design, report, staging / "plan.png")
+    issues = report["issues"]
+    print(f"wrote {args.out}: {len(issues)} issue{'s' if len(issues) != 1 else ''}"
+          + "".join(f"\n  {issue['message']}" for issue in issues))
+    return 0
+
+
+def _read_report(path: Path) -> tuple[dict, str]:
+    """An inspection report and the checkpoint's name (its folder, or the file's stem)."""
+    file = path / "report.json" if path.is_dir() else path
+    if not file.is_file():
+        raise UserError(f"no such report '{file}'; allowed: report.json files written by inspect", field="--reports")
+    try:
+        report = json.loads(file.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise UserError(f"'{file}' is not valid JSON ({exc})", field="--reports") from None
+    if not isinstance(report, dict) or "issues" not in report:
+        raise UserError(f"'{file}' is not an inspection report (no issues list)", field="--reports")
+    return report, file.parent.name if file.name == "report.json" else file.stem
+
+
+def cmd_track(args) -> int:
+    from ..inspection import design_check  # scikit-learn: see the module docstring
+
+    read = [_read_report(path) for path in args.reports]
+    reports, names = [report for report, _ in read], [name for _, name in read]
+    if len(reports) < 2:
+        raise UserError("tracking needs at least two checkpoints' reports", field="--reports")
+    result = design_check.track(reports, names)
+    _write_json(args.out, result)
+    for step in result["steps"]:
+        print(f"{step['from']} -> {step['to']}: {len(step['persisting'])} persisting, {len(step['resolved'])} resolved"
+              f" ({', '.join(step['resolved']) or '-'}), {len(step['new'])} new ({', '.join(step['new']) or '-'})")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_export_ifc(args) -> int:
+    from ..formats import ifc_write  # ifcopenshell: see the module docstring
+
+    document = spec_mod.check(spec_mod.load(args.spec))
+    ifc_write.export_spec(document, args.out)
+    print(f"wrote {args.out} ({len(document['bars'])} IfcReinforcingBar)")
+    return 0
+
+
+def _write_json(path: Path, document) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text(path, json.dumps(document, indent=1) + "\n")
+
+
+def cmd_validate(args) -> int:
+    document = spec_mod.load(args.file)
+    if not args.all:
+        full = spec_mod.check(document)
+        print(f"{args.file}: valid ({len(full['bars'])} bars)")
+        return 0
+    found = spec_mod.problems(spec_mod.normalize(document))
+    for line in found:
+        print(f"error: {line}", file=sys.stderr)
+    if not found:
+        print(f"{args.file}: valid")
+    return EXIT_USER_ERROR if found else 0
+
+
+def cmd_bench(args) -> int:
+    from ..bench import suites  # the benchmarks are a leaf: see the module docstring
+
+    chosen = suites.ALL if args.suite == "all" else (args.suite,)
+    if args.size and args.suite != "tradeoffs":
+        raise UserError("--quick and --size apply to --suite tradeoffs", field="--size")
+    command = " ".join(["python -m rebar_synth"] + sys.argv[1:])
+    if args.suite == "tradeoffs":
+        folder = args.out or EXTENSION_DIR / "benchmarks" / "tradeoffs"
+        suites.run(args.benchmarks, command=command, suites=chosen, tradeoffs_dir=folder,
+                   tradeoffs_size=args.size or "full")
+        print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
+        return 0
+    out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
+    suites.run(out, repeats=args.repeats, command=command, suites=chosen)
+    print(f"wrote {out}")
+    return 0
+
+
+COMMANDS = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "sweep": cmd_sweep,
+            "evaluate": cmd_evaluate, "segment": cmd_segment, "inspect": cmd_inspect, "track": cmd_track,
+            "export-ifc": cmd_export_ifc, "validate": cmd_validate, "bench": cmd_bench}

@@ -1,0 +1,309 @@
+"""The command line's arguments: the parser of every command, and what turns arguments into options.
+
+A usage mistake is a ``UserError`` like any other (one line, exit 2), raised by ``_Parser.error``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ..capture.cameras import SAMPLERS
+from ..capture.render_presets import NAMES as RENDER_PRESETS
+from ..common.errors import UserError
+from ..model import defects, layouts, spec as spec_mod
+from ..model.appearance import hdri_files
+from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
+from ..pipeline import quality_presets
+from ..pipeline.sample import MODES, SampleOptions
+from ..pipeline.sweep import FACTORS
+from ..recon.photogrammetry import POSE_SOURCES, PhotogrammetryOptions
+from ..recon.sfm import MAPPERS, MATCHERS, SfmOptions
+
+EXTENSION_DIR = Path(__file__).resolve().parent.parent
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage mistake is one line and exit 2 like every other user error."""
+
+    def error(self, message: str):
+        raise UserError(f"{message} (see {self.prog} --help)", field="arguments")
+
+
+def _layout_help() -> str:
+    lines = ["layout parameters (--param NAME=VALUE; drawn from the seed when left out):"]
+    for layout, params in layouts.PARAMS.items():
+        lines.append(f"  {layout}: " + ", ".join(params))
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="rebar_synth", description="Labelled synthetic rebar scenes in Blender.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _make_commands(commands)
+    _inspect_commands(commands)
+    _bench_command(commands)
+    return parser
+
+
+def _make_commands(commands) -> None:
+    """generate, sample, dataset and sweep: the commands that make scenes and samples."""
+    gen = commands.add_parser("generate", help="make a spec and its Blender scene",
+                              description="Write DIR/spec.json and DIR/scene.blend from a layout rule "
+                                          "and a seed, or from a spec file.",
+                              epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    _scene_arguments(gen)
+    gen.add_argument("--no-blend", action="store_true", help="write spec.json only (no Blender needed)")
+
+    sample = commands.add_parser("sample", help="render and reconstruct one labelled sample",
+                                 description="spec -> scene -> cameras -> renders -> reconstruction -> labels, "
+                                             "written to DIR as one complete folder.",
+                                 epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    _scene_arguments(sample)
+    _capture_arguments(sample)
+
+    data = commands.add_parser("dataset", help="many samples from consecutive seeds, resumable",
+                               description="Samples seeded SEED, SEED+1, ... in DIR/samples/, then the "
+                                           "OneFormer3D/mmdet3d and COCO files.  Rerun to resume.",
+                               epilog=_layout_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    data.add_argument("--layout", choices=layouts.LAYOUTS, default="slab", help="layout rule (default: slab)")
+    data.add_argument("--count", type=int, required=True, help="number of samples")
+    data.add_argument("--seed", type=int, default=0, help="seed of the first sample (default 0)")
+    data.add_argument("--out", type=Path, required=True, help="dataset folder")
+    data.add_argument("--workers", type=int, default=1, help="parallel sample processes, each its own Blender")
+    data.add_argument("--split", type=float, default=0.8, help="share of samples in the train split (default 0.8)")
+    data.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    data.add_argument("--level-of-detail", choices=LOD_LEVELS)
+    data.add_argument("--hdri-dir", type=Path)
+    data.add_argument("--ground", choices=GROUND_TYPES)
+    data.add_argument("--lighting", choices=LIGHTING_TYPES)
+    data.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+    _capture_arguments(data)
+
+    sweep = commands.add_parser("sweep", help="where sfm-mvs fails: one factor at a time, several seeds, CSV + chart",
+                                description="Runs sample --mode sfm-mvs for every value of one factor and "
+                                            "several seeds (finished runs are reused), then writes "
+                                            "DIR/sweep_<factor>.csv and DIR/sweep_<factor>.png.")
+    sweep.add_argument("--factor", required=True, choices=tuple(FACTORS))
+    sweep.add_argument("--values", help="comma-separated values (default per factor: "
+                                        + "; ".join(f"{k} {v[1]}" for k, v in FACTORS.items()) + ")")
+    sweep.add_argument("--seeds", type=int, default=3, help="seeds per value (default 3)")
+    sweep.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    sweep.add_argument("--out", type=Path, required=True)
+    sweep.add_argument("--layout", choices=layouts.LAYOUTS, default="slab")
+    sweep.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
+    sweep.add_argument("--ground", choices=GROUND_TYPES)
+    sweep.add_argument("--lighting", choices=LIGHTING_TYPES)
+    sweep.add_argument("--level-of-detail", choices=LOD_LEVELS)
+    sweep.add_argument("--hdri-dir", type=Path)
+    _capture_arguments(sweep)
+    sweep.set_defaults(mode="sfm-mvs")  # where photogrammetry fails; the other modes can be swept too
+
+
+def _inspect_commands(commands) -> None:
+    """evaluate, segment, inspect, track, export-ifc and validate: the commands that read and judge."""
+    ev = commands.add_parser("evaluate", help="instance AP of a per-point prediction against a sample's labels",
+                             description="AP over IoU 0.50:0.05:0.95 (ap_coco) and 0.50:0.05:0.90 (ap_scannet, "
+                                         "ScanNet's code), AP50, AP25, precision and recall at IoU 0.5, per class "
+                                         "and overall.  Prediction formats: inspection/instance_metrics.py.")
+    ev.add_argument("--sample", type=Path, required=True, help="sample folder (its points.ply holds the labels)")
+    ev.add_argument("--pred", type=Path, required=True, help="per-point instance ids (.npy/.txt/.npz) or OneFormer3D .npz")
+    ev.add_argument("--out", type=Path, help="write the full metrics here as JSON")
+    ev.add_argument("--min-region-size", type=int, default=100, help="ignore smaller true instances (ScanNet: 100)")
+
+    seg = commands.add_parser("segment", help="baseline instance segmentation of a sample's points (CPU, no training)")
+    seg.add_argument("--sample", type=Path, required=True, help="sample folder with points.ply, or a .ply file")
+    seg.add_argument("--out", type=Path, required=True, help="prediction .npz (instance, line, score_ids, score_values)")
+
+    ins = commands.add_parser("inspect", help="scan against design: diameters, spacings, issues, report picture",
+                              description="Writes DIR/report.json and DIR/plan.png.  Defaults: bar spacing +- "
+                                          "max(10 %%, 15 mm), tie spacing +- 1/12 of the member.")
+    ins.add_argument("--design", type=Path, required=True, help="design spec (.json) or IFC (.ifc)")
+    ins.add_argument("--scan", type=Path, required=True, help="sample folder with points.ply, or a .ply file")
+    ins.add_argument("--out", type=Path, required=True, help="report folder")
+    ins.add_argument("--spacing-tolerance-mm", type=float, default=15.0)
+    ins.add_argument("--spacing-tolerance-ratio", type=float, default=0.10)
+    ins.add_argument("--tie-tolerance-share", type=float, default=1 / 12, help="of the member's least dimension")
+    ins.add_argument("--diameters", default="auto",
+                     help="candidate sizes: auto (the design's series), cns, astm, or designations D10,D13,...")
+    ins.add_argument("--register", default="auto", choices=("auto", "always", "never"),
+                     help="register the scan to the design first (auto: when few points lie on design bars)")
+    ins.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+
+    tr = commands.add_parser("track", help="issues across checkpoints: persisting, resolved, new")
+    tr.add_argument("--reports", type=Path, nargs="+", required=True, help="report.json files (or folders), in time order")
+    tr.add_argument("--out", type=Path, required=True, help="tracking .json")
+
+    ifc = commands.add_parser("export-ifc", help="write a spec as IFC4 (IfcReinforcingBar, swept-disk bodies)")
+    ifc.add_argument("--spec", type=Path, required=True)
+    ifc.add_argument("--out", type=Path, required=True, help=".ifc file")
+
+    val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
+    val.add_argument("file", type=Path)
+    val.add_argument("--all", action="store_true", help="list every problem, one per line")
+
+
+def _bench_command(commands) -> None:
+    bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
+    bench.add_argument("--out", type=Path, help="the report (default BENCHMARKS.md); with --suite tradeoffs, "
+                                                 "the folder of its runs, CSVs, charts and tradeoffs.md "
+                                                 "(default benchmarks/tradeoffs)")
+    bench.add_argument("--benchmarks", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md",
+                       help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
+    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "tradeoffs"),
+                       default="all",
+                       help="build: scene build per level of detail; sample: sample stages per mode and preset; "
+                            "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
+                            "inspect: segmentation, diameters and spacings against the truth; tradeoffs: speed "
+                            "against accuracy over modes, presets, views and levels of detail (not in all)")
+    size = bench.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_const", const="quick", dest="size",
+                      help="tradeoffs on the small scene, under 15 minutes on 2 cores")
+    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid (default full)")
+
+
+def _scene_arguments(parser) -> None:
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--layout", choices=layouts.LAYOUTS, help="layout rule (default: slab)")
+    source.add_argument("--spec", type=Path, help="build from this spec.json instead of a layout rule")
+    parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a layout parameter (repeatable); VALUE is JSON or a bare word")
+    parser.add_argument("--level-of-detail", choices=LOD_LEVELS, help="geometry detail (default: auto, from the GSD)")
+    parser.add_argument("--gsd-mm", type=float, help="target ground sampling distance, mm per pixel "
+                                                     "(default: from the capture, or a phone at 0.7 m, 1024 px)")
+    parser.add_argument("--hdri-dir", type=Path, help="folder of .hdr/.exr files to light with")
+    parser.add_argument("--ground", choices=GROUND_TYPES, help="ground material (default: drawn from the seed)")
+    parser.add_argument("--lighting", choices=LIGHTING_TYPES, help="hdri or sky (default: drawn from the seed)")
+    parser.add_argument("--defects", help="as-built defects: 'random' (one of each kind), a JSON list or a .json "
+                                          "file, e.g. '[{\"type\": \"shift\", \"bar\": 3, \"by_m\": 0.04}]'; "
+                                          f"kinds: {', '.join(defects.KINDS)}")
+
+
+def _capture_arguments(parser) -> None:
+    parser.add_argument("--quality", choices=tuple(quality_presets.QUALITIES),
+                        help="fast (depth, 24 views, no beauty images), balanced (depth, 48 views, images) or "
+                             "faithful (sfm-mvs, 48 views); the options below override it")
+    parser.add_argument("--mode", choices=MODES, help="reconstruction mode (default: sfm-mvs)")
+    parser.add_argument("--views", type=int, help="camera views (default 48, the paper's 48-79)")
+    parser.add_argument("--resolution", help="WxH in pixels (default 640x480)")
+    parser.add_argument("--preset", choices=RENDER_PRESETS,
+                        help="render preset (default auto: draft, or standard where ribs are modelled)")
+    parser.add_argument("--sampler", default="orbit", choices=SAMPLERS, help="camera sampler (default: orbit)")
+    parser.add_argument("--distance", help="camera distance in m, NEAR-FAR or one value "
+                                           "(default: 0.6-0.8, columns 0.3-0.5)")
+    parser.add_argument("--images", action=argparse.BooleanOptionalAction, default=None,
+                        help="render beauty images (default: yes, except in mesh mode)")
+    parser.add_argument("--image-format", default="png", choices=("png", "jpeg"))
+    photo = parser.add_argument_group("sfm-mvs mode")
+    photo.add_argument("--pose-source", default="gt-align", choices=POSE_SOURCES,
+                       help="how the model reaches the true frame: camera centres (default), an AprilTag in the "
+                            "scene, or the exact poses (no SfM)")
+    photo.add_argument("--matcher", default="auto", choices=MATCHERS,
+                       help="feature matching (default auto: sequential for walk, exhaustive up to 150 views)")
+    photo.add_argument("--mapper", default="incremental", choices=MAPPERS, help="SfM mapper (default: incremental)")
+    photo.add_argument("--min-registered", type=float, default=0.5,
+                       help="share of images the model must register to count as success (default 0.5)")
+    photo.add_argument("--dense-backend", default="auto", choices=("auto", "cuda", "cpu"),
+                       help="dense stereo: auto picks CUDA PatchMatch where pycolmap has CUDA, else the CPU sweep")
+    photo.add_argument("--icp", action="store_true", help="refine the alignment by ICP against the true surface")
+    photo.add_argument("--apriltag-mm", type=float,
+                       help="place an AprilTag 36h11 of this size beside the bars (default: with --pose-source "
+                            "apriltag, 80 mm)")
+
+
+# ---------------------------------------------------------------- arguments to options
+
+def _resolution(text: str) -> tuple[int, int]:
+    width, sep, height = text.lower().partition("x")
+    if not sep or not width.isdigit() or not height.isdigit():
+        raise UserError(f"{text!r} is not WxH; allowed: e.g. 640x480", field="--resolution")
+    return int(width), int(height)
+
+
+def _distance(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:  # float() of the user's text: the only ValueError this can catch is a malformed number
+        parts = [float(p) for p in text.split("-")] if "-" in text.strip("-") else [float(text)] * 2
+    except ValueError:
+        parts = []
+    if len(parts) != 2:
+        raise UserError(f"{text!r} is not a distance; allowed: meters as NEAR-FAR or one value", field="--distance")
+    return parts[0], parts[1]
+
+
+def sample_options(args) -> SampleOptions:
+    chosen = quality_presets.resolve(args.quality, {name: getattr(args, name) for name in quality_presets.DEFAULTS})
+    for name, value in chosen.items():  # resolved once, so a dataset forwards the very same settings
+        setattr(args, name, value)
+
+    photogrammetry = PhotogrammetryOptions(pose_source=args.pose_source,
+                                           sfm=SfmOptions(matcher=args.matcher, mapper=args.mapper),
+                                           min_registered=args.min_registered, dense_backend=args.dense_backend,
+                                           icp=args.icp)
+    return SampleOptions(mode=args.mode, views=args.views, resolution=_resolution(args.resolution),
+                         preset=args.preset, sampler=args.sampler, distance_m=_distance(args.distance),
+                         images=args.images, image_format=args.image_format,
+                         gsd_mm=getattr(args, "gsd_mm", None), apriltag_mm=args.apriltag_mm,
+                         photogrammetry=photogrammetry).check()
+
+
+def parse_params(items: list[str]) -> dict:
+    params = {}
+    for item in items:
+        name, sep, raw = item.partition("=")
+        if not sep or not name:
+            raise UserError(f"{item!r} is not NAME=VALUE", field="--param")
+        try:
+            params[name] = json.loads(raw)
+        except json.JSONDecodeError:
+            params[name] = raw
+    return params
+
+
+def make_spec_from_args(args) -> dict:
+    document = _design_from_args(args)
+    if getattr(args, "defects", None):
+        document = defects.apply(document, defects.parse_requests(args.defects))
+    return document
+
+
+def _design_from_args(args) -> dict:
+    if args.spec is not None:
+        if args.param:
+            raise UserError("layout parameters apply to --layout, not to --spec", field="--param")
+        document = spec_mod.load(args.spec)
+        geometry = document.setdefault("geometry", {}) if isinstance(document.get("geometry", {}), dict) else None
+        if geometry is not None and args.level_of_detail:
+            geometry["level_of_detail"] = args.level_of_detail
+        if geometry is not None and args.gsd_mm is not None:
+            geometry["target_gsd_mm"] = args.gsd_mm
+        return spec_mod.check(document)
+    return layouts.make_spec(args.layout or "slab", args.seed, parse_params(args.param),
+                             level_of_detail=args.level_of_detail or "auto", target_gsd_mm=args.gsd_mm,
+                             hdri_files=hdri_files(args.hdri_dir), ground_type=args.ground,
+                             lighting_type=args.lighting)
+
+
+def forwarded_sample_arguments(args) -> list[str]:
+    """The ``sample`` arguments of a dataset or sweep, for its worker processes."""
+    forwarded = ["--layout", args.layout, "--mode", args.mode, "--views", str(args.views), "--resolution",
+                 args.resolution, "--preset", args.preset, "--sampler", args.sampler, "--image-format",
+                 args.image_format, "--pose-source", args.pose_source, "--matcher", args.matcher, "--mapper",
+                 args.mapper, "--min-registered", str(args.min_registered), "--dense-backend", args.dense_backend]
+    forwarded += [arg for p in args.param for arg in ("--param", p)]
+    for flag, value in (("--distance", args.distance), ("--level-of-detail", args.level_of_detail),
+                        ("--ground", args.ground), ("--lighting", args.lighting),
+                        ("--apriltag-mm", None if args.apriltag_mm is None else str(args.apriltag_mm)),
+                        ("--hdri-dir", str(args.hdri_dir.resolve()) if args.hdri_dir else None)):
+        if value is not None:
+            forwarded += [flag, value]
+    if args.images is not None:
+        forwarded.append("--images" if args.images else "--no-images")
+    if args.icp:
+        forwarded.append("--icp")
+    return forwarded
