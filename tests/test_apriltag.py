@@ -16,7 +16,7 @@ import pytest
 
 from rebar_synth.capture import apriltag
 from rebar_synth.capture.cameras import look_at, phone_intrinsics
-from rebar_synth.common.errors import UserError
+from rebar_synth.common.errors import TagNotFound
 
 WIDTH, HEIGHT = 320, 240
 SUPERSAMPLE = 2
@@ -155,7 +155,8 @@ def test_detect_finds_the_tag_and_its_corners_to_a_fraction_of_a_pixel(scene):
         errors.append(np.linalg.norm(found[TAG_ID] - true_corners_px(pose, K), axis=1))
     errors = np.concatenate(errors)
     print(f"corner error: mean {errors.mean():.3f} px, max {errors.max():.3f} px")
-    assert errors.max() < 0.3
+    # measured mean 0.020 px, max 0.216 px; over scene seeds 3-8 the max was 0.02-0.22 px
+    assert errors.max() < 0.25 and errors.mean() < 0.04
     assert apriltag.detect(images[0], tag_id=TAG_ID + 1) == {}
 
 
@@ -165,8 +166,9 @@ def test_calibrate_with_exact_poses_recovers_unit_scale(scene):
     error = abs(result.scale_error_pct(1.0))
     print(f"exact poses: scale {result.scale:.5f}, error {error:.3f} %, reprojection {result.reprojection_px:.3f} px")
     assert result.views == len(images)
-    assert error < 0.25
-    assert result.reprojection_px < 0.3
+    # measured 0.009 % and 0.040 px; over scene seeds 3-8 at most 0.016 % and 0.047 px
+    assert error < 0.05
+    assert result.reprojection_px < 0.1
     assert result.to_dict()["family"] == "36h11"
 
 
@@ -186,7 +188,8 @@ def test_scale_from_corners_is_known_over_reconstructed_size():
     assert apriltag.scale_from_corners(square, 0.1) == pytest.approx(0.4, rel=1e-12)
     stretched = square.copy()
     stretched[1] += 0.01 * (square[1] - square[0])  # one corner off by 1 %: 2 edges and 1 diagonal affected
-    assert apriltag.scale_from_corners(stretched, 0.1) == pytest.approx(0.4, rel=1e-3)  # a plain mean: 0.25 % off
+    # measured 0.0013 % off, where a plain mean of the six distances is 0.25 % off
+    assert apriltag.scale_from_corners(stretched, 0.1) == pytest.approx(0.4, rel=1e-4)
 
 
 def test_calibrate_in_arbitrary_model_units_returns_the_inverse_scale(scene, tmp_path):
@@ -199,10 +202,11 @@ def test_calibrate_in_arbitrary_model_units_returns_the_inverse_scale(scene, tmp
     result = apriltag.calibrate(paths, _intrinsics(), _model_poses(poses, s), TAG_ID, SIZE_M)
     error = abs(result.scale_error_pct(1.0 / s))
     print(f"model units s={s}: scale {result.scale:.4f} (1/s = {1 / s:.4f}), error {error:.3f} %")
-    assert error < 1.0
+    assert error < 0.05  # measured 0.009 %, as with the exact poses: the units must not matter
     scaled_corners = np.array(result.corners_model) * result.scale
-    assert np.mean(apriltag.side_estimates(scaled_corners)) == pytest.approx(SIZE_M, rel=0.01)
-    assert np.allclose(result.edge_lengths_m, SIZE_M, rtol=0.02)
+    # the scale is the mean side estimate, so the scaled mean is the size itself
+    assert np.mean(apriltag.side_estimates(scaled_corners)) == pytest.approx(SIZE_M, rel=1e-9)
+    assert np.allclose(result.edge_lengths_m, SIZE_M, rtol=0.002)  # measured at most 0.044 % off
 
 
 def test_calibrate_tolerates_millimetre_pose_noise(scene):
@@ -213,15 +217,17 @@ def test_calibrate_tolerates_millimetre_pose_noise(scene):
     result = apriltag.calibrate(images, _intrinsics(), noisy, TAG_ID, SIZE_M)
     error = abs(result.scale_error_pct(1.0 / s))
     print(f"1 mm centre noise: error {error:.3f} %, reprojection {result.reprojection_px:.3f} px")
-    assert error < 1.0
+    # measured 0.12 % with this noise (seed 11); over noise seeds 0-19 the error spread 0.17 % (std),
+    # at most 0.38 %
+    assert error < 0.25
 
 
-def test_too_few_views_raise_a_user_error(scene):
+def test_too_few_views_are_a_data_outcome_not_a_user_error(scene):
     poses, images = scene
     blank = np.full((HEIGHT, WIDTH), 128, np.uint8)
-    with pytest.raises(UserError, match=r"found in 1 of 3 images; at least 2 views"):
+    with pytest.raises(TagNotFound, match=r"found in 1 of 3 images; at least 2 views"):
         apriltag.calibrate([images[0], blank, blank], _intrinsics(), poses[:3], TAG_ID, SIZE_M)
-    with pytest.raises(ValueError, match="at least 2 views"):
+    with pytest.raises(TagNotFound, match="at least 2 views"):
         apriltag.triangulate([(poses[0], true_corners_px(poses[0], _intrinsics()))], _intrinsics())
 
 
@@ -236,5 +242,6 @@ def test_edges_are_located_in_light_not_in_gamma_encoded_codes(scene):
     on_linear = apriltag.calibrate(linear_images, _intrinsics(), poses, TAG_ID, SIZE_M, srgb=False).scale_error_pct(1.0)
     print(f"scale error: sRGB views, edges in light {in_light:+.3f} %, in codes {in_codes:+.3f} %; "
           f"linear views {on_linear:+.3f} %")
-    assert abs(in_light) < 0.25 and abs(on_linear) < 0.25
-    assert in_codes > abs(in_light) + 0.2
+    # measured +0.009 %, +0.002 % and +0.91 %; over scene seeds 3-8 the codes' bias was +0.91 to +1.05 %
+    assert abs(in_light) < 0.05 and abs(on_linear) < 0.05
+    assert 0.7 < in_codes < 1.3

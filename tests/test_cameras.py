@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from rebar_synth.capture import camera_files, cameras as cam
 from rebar_synth.model import layouts, spec as spec_mod
@@ -30,10 +32,14 @@ def test_cameras_look_at_the_target_within_their_distance_and_pass_the_checks(la
         pose, target = view["camera_to_world_opencv"], view["target"]
         centre, forward = pose[:3, 3], pose[:3, 2]
         to_target = (target - centre) / np.linalg.norm(target - centre)
-        assert math.degrees(math.acos(np.clip(forward @ to_target, -1, 1))) < 4 * settings.rotation_jitter_deg + 1
-        assert np.allclose(pose[:3, :3].T @ pose[:3, :3], np.eye(3), atol=1e-9)
-        assert np.linalg.det(pose[:3, :3]) == pytest.approx(1.0)
+        off_target_deg = math.degrees(math.acos(np.clip(forward @ to_target, -1, 1)))
         box_gap = np.linalg.norm(centre - np.clip(centre, structure.low, structure.high))
+        if sampler == "orbit":  # no jitter: at the mean distance, looking at the centre (measured 0 deg, 0 m)
+            assert off_target_deg < 1e-5 and box_gap == pytest.approx(np.mean(distance), abs=1e-9)
+        else:  # hand-held: measured at most 5.2 deg (2.6 sigma of the jitter) over the 96 jittered views
+            assert off_target_deg < 3.5 * settings.rotation_jitter_deg
+        assert np.allclose(pose[:3, :3].T @ pose[:3, :3], np.eye(3), atol=1e-12)  # measured 1e-15
+        assert np.linalg.det(pose[:3, :3]) == pytest.approx(1.0, abs=1e-12)
         if sampler != "walk":
             assert distance[0] - 1e-6 <= box_gap <= distance[1] + 1e-6
         assert view["clearance_m"] >= settings.min_clearance_m and view["coverage"] >= settings.min_coverage
@@ -46,7 +52,9 @@ def test_walk_frames_are_a_step_apart():
     views = cam.sample_cameras(structure, cam.phone_intrinsics(640, 480), settings, np.random.default_rng(2),
                                bar_distance)
     steps = np.linalg.norm(np.diff([v["camera_to_world_opencv"][:3, 3] for v in views], axis=0), axis=1)
-    assert steps.min() > 0.05 and steps.max() < 0.10  # the inspection paper: 5-10 cm between frames
+    # The inspection paper: 5-10 cm between frames.  Measured 7.3-8.0 cm with step_m 7.5 cm (7.2-8.3 cm
+    # over seeds 2-6): the height wobble adds to the step.  15 % of it either way.
+    assert steps.min() > 0.85 * settings.step_m and steps.max() < 1.15 * settings.step_m
 
 
 def test_the_same_seed_gives_the_same_cameras_and_more_cameras_keep_the_first_ones():
@@ -86,15 +94,11 @@ def test_pose_files_round_trip_in_both_conventions(tmp_path):
     back_k, back_poses, back_names = camera_files.read_cameras_json(tmp_path / "cameras.json")
     assert back_k == intrinsics and back_names == names
     assert all(np.allclose(a, b, atol=1e-11) for a, b in zip(poses, back_poses))
-    import json
-
     frame = json.loads((tmp_path / "cameras.json").read_text())["frames"][0]
     blender = np.array(frame["camera_to_world_blender"])
     assert np.allclose(blender[:3, 2], -poses[0][:3, 2]) and np.allclose(blender[:3, 1], -poses[0][:3, 1])
     camera_files.write_colmap_text(tmp_path / "colmap", intrinsics, poses, names)
     line = (tmp_path / "colmap" / "images.txt").read_text().splitlines()[2].split()
-    from scipy.spatial.transform import Rotation
-
     qw, qx, qy, qz, tx, ty, tz = map(float, line[1:8])
     world_to_camera = np.eye(4)
     world_to_camera[:3, :3] = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()

@@ -23,7 +23,9 @@ def test_noise_follows_sigma_of_depth():
         depth, cos = _plane(z)
         got = view_points(depth, cos, K, POSE, model, np.random.default_rng(0))
         residual = (got.depth - got.true_depth) / model.sigma(got.true_depth)
-        assert abs(residual.mean()) < 0.02 and residual.std() == pytest.approx(1.0, abs=0.02)
+        # 76,800 points: the sampling error of the mean is 0.0036 and of the std 0.0026; measured (seeds
+        # 0-4) |mean| <= 0.005 and |std - 1| <= 0.003.  The bounds are about 4 of those errors.
+        assert abs(residual.mean()) < 0.015 and residual.std() == pytest.approx(1.0, abs=0.01)
 
 
 def test_noiseless_points_back_project_onto_the_true_surface():
@@ -44,6 +46,16 @@ def test_grazing_views_drop_out_between_the_two_angles():
     assert kept.max() < model.grazing_end_deg
     share = np.isin(np.arange(320), got.pixels[:, 0])
     assert share[angles[0] < model.grazing_start_deg].all()
+    # Between the ends the survival falls linearly: in each 5-degree band, (end - its mean angle) / 20 of
+    # the pixels are kept.  A band holds about 4,300 pixels (sampling error 0.008); measured over seeds
+    # 0-4 within 0.014 of the line, so 0.03 is about 4 sampling errors.
+    survived = np.zeros(angles.shape, bool)
+    survived[got.pixels[:, 1], got.pixels[:, 0]] = True
+    span = model.grazing_end_deg - model.grazing_start_deg
+    for low in np.arange(model.grazing_start_deg, model.grazing_end_deg, 5.0):
+        band = (angles[0] >= low) & (angles[0] < low + 5)
+        expected = (model.grazing_end_deg - angles[0][band].mean()) / span
+        assert survived[:, band].mean() == pytest.approx(expected, abs=0.03), low
 
 
 def test_holes_outliers_and_silhouettes_take_their_share():
@@ -52,8 +64,10 @@ def test_holes_outliers_and_silhouettes_take_their_share():
     depth, cos = _plane(0.7)
     got = view_points(depth, cos, K, POSE, model, np.random.default_rng(1))
     inliers = (~got.outlier).sum()
-    assert inliers / depth.size == pytest.approx(0.9, abs=0.01)
-    assert got.outlier.sum() / inliers == pytest.approx(0.02, abs=0.002)
+    # The holes are a quantile of a random field, so exactly 10 % of the pixels (measured 0.9000); the
+    # outliers are a rounded count (measured 0.02 - 6e-6).  The margins allow a few ties and one point.
+    assert inliers / depth.size == pytest.approx(0.9, abs=1e-3)
+    assert got.outlier.sum() / inliers == pytest.approx(0.02, abs=1e-4)
     step = depth.copy()
     step[:, 160:] = 1.4
     edges = DepthErrorModel(sigma_floor_m=0, sigma_at_1m=0, grazing_start_deg=90, grazing_end_deg=90,

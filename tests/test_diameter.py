@@ -78,7 +78,7 @@ def test_hough_circle_counts_every_point_of_a_clean_circle_and_finds_its_centre(
     points = arc_points(19.1, 360, 300, np.random.default_rng(0))
     votes, centre = dm.hough_circle(points, 0.0191 / 2)
     assert votes == 300
-    assert np.linalg.norm(centre - CENTRE) < 0.02e-3
+    assert np.linalg.norm(centre - CENTRE) < 1e-9  # measured 1e-18 m: exact but for rounding
 
 
 @pytest.mark.parametrize("span_deg", [360, 180, 120])
@@ -89,11 +89,11 @@ def test_hough_names_every_standard_diameter_on_clean_sections(set_name, span_de
         points = arc_points(diameter_mm, span_deg, 300, np.random.default_rng(seed))
         result = dm.classify_hough(points, candidates)
         assert result.designation == name, (span_deg, result.votes_per_candidate)
-        assert np.linalg.norm(result.centre - CENTRE) < 0.05e-3
+        assert np.linalg.norm(result.centre - CENTRE) < 1e-9  # measured at most 3e-18 m
 
 
 @pytest.mark.parametrize("set_name,name,diameter_mm", ALL_STANDARD)
-def test_hough_is_right_nine_times_in_ten_on_half_arcs_with_half_a_millimetre_of_noise(
+def test_hough_is_right_48_times_in_50_on_half_arcs_with_half_a_millimetre_of_noise(
         set_name, name, diameter_mm):
     candidates = dm.CANDIDATE_SETS[set_name]
     trials = 50
@@ -101,7 +101,7 @@ def test_hough_is_right_nine_times_in_ten_on_half_arcs_with_half_a_millimetre_of
         dm.classify_hough(arc_points(diameter_mm, 180, 200, np.random.default_rng(1000 + trial), noise_mm=0.5),
                           candidates).designation == name
         for trial in range(trials))
-    assert right / trials >= 0.9
+    assert right >= 48  # measured 50 of 50 for every size; two misses allowed
 
 
 def test_hough_ignores_outliers_that_a_plain_fit_would_follow():
@@ -116,9 +116,10 @@ def test_hough_ignores_outliers_that_a_plain_fit_would_follow():
 @pytest.mark.parametrize("diameter_mm", [9.53, 22.2, 32.2])
 def test_lsq_recovers_the_radius_of_a_clean_arc(diameter_mm, span_deg):
     fit = dm.fit_circle_lsq(arc_points(diameter_mm, span_deg, 200, np.random.default_rng(5)))
-    assert abs(fit.radius_m - diameter_mm / 2000.0) < 0.05e-3
-    assert np.linalg.norm(fit.centre - CENTRE) < 0.05e-3
-    assert fit.inliers == 200 and fit.rms_m < 1e-6
+    # measured at most 2e-17 m off and an rms of 6e-18 m: exact but for rounding
+    assert abs(fit.radius_m - diameter_mm / 2000.0) < 1e-9
+    assert np.linalg.norm(fit.centre - CENTRE) < 1e-9
+    assert fit.inliers == 200 and fit.rms_m < 1e-12
 
 
 def test_lsq_shrugs_off_outliers_on_a_noisy_half_arc():
@@ -126,7 +127,7 @@ def test_lsq_shrugs_off_outliers_on_a_noisy_half_arc():
     arc = arc_points(25.4, 180, 300, rng, noise_mm=0.3)
     points = np.vstack([arc, CENTRE + rng.uniform(-0.04, 0.04, (15, 2))])
     fit = dm.fit_circle_lsq(points)
-    assert abs(fit.diameter_mm - 25.4) < 0.3
+    assert abs(fit.diameter_mm - 25.4) < 0.15  # measured 0.017 mm; over seeds 0-19 at most 0.11 mm
     assert dm.nearest_designation(fit.diameter_mm) == "CNS D25"
 
 
@@ -137,7 +138,7 @@ def test_cross_sections_cut_the_bar_into_slices_and_drop_sparse_ones():
     lone = axis_point + 0.4 * axis  # a few points past the end make a slice too sparse to keep
     points = np.vstack([points, lone + np.random.default_rng(8).normal(0, 1e-3, (5, 3))])
     origin, direction, u, v = dm.axis_frame(points)
-    assert abs(direction @ axis) > np.cos(np.radians(0.5))
+    assert abs(direction @ axis) > np.cos(np.radians(0.15))  # measured 0.07 deg; over seeds 0-19 at most 0.10
     assert abs(u @ direction) < 1e-12 and abs(v @ direction) < 1e-12 and abs(u @ v) < 1e-12
     sections = dm.cross_sections(points, origin, direction, u, v, 0.05)
     assert len(sections) == 10
@@ -148,16 +149,19 @@ def test_cross_sections_cut_the_bar_into_slices_and_drop_sparse_ones():
 def test_inspect_line_names_a_half_seen_ribbed_bar_and_finds_its_axis(name, diameter_mm):
     points, axis_point, axis = half_seen_ribbed_bar(diameter_mm, np.random.default_rng(int(diameter_mm * 100)))
     line = dm.inspect_line(points)
-    assert line.designation_hough == name and line.vote_share >= 0.8
+    # Measured here and over 10 more seeds a size: every slice voted for the size; the least-squares
+    # diameter 0.07-0.19 mm high (the ribs stand proud); the axis within 0.014 deg and 0.08 mm.
+    assert line.designation_hough == name and line.vote_share >= 0.95
     assert line.designation_lsq == name and line.agree
-    assert abs(line.diameter_lsq_mm - diameter_mm) < 0.6
+    assert 0.0 < line.diameter_lsq_mm - diameter_mm < 0.3
     angle_deg = np.degrees(np.arccos(min(1.0, abs(line.centreline_direction @ axis))))
-    assert angle_deg < 0.5
+    assert angle_deg < 0.05
     for station in (-0.25, 0.0, 0.25):  # both ends and the middle of the bar
         on_fit = line.centreline_origin + station * line.centreline_direction
-        assert distance_to_line(on_fit, axis_point, axis) < 0.5e-3
-    # The centroid of a half-seen bar is well off its axis; the fitted centreline is not.
-    assert distance_to_line(points.mean(axis=0), axis_point, axis) > 0.25 * diameter_mm / 1000.0
+        assert distance_to_line(on_fit, axis_point, axis) < 0.15e-3
+    # The centroid of a half-seen bar is off its axis by d / pi (a half circle's); the fitted centreline is not.
+    assert distance_to_line(points.mean(axis=0), axis_point, axis) == pytest.approx(diameter_mm / 1000 / np.pi,
+                                                                                   rel=0.05)
 
 
 def test_inspect_line_is_deterministic():
@@ -174,6 +178,7 @@ def test_inspect_line_on_a_stub_shorter_than_a_slice_still_finds_a_point_of_the_
     points, axis_point, axis = half_seen_ribbed_bar(12.7, np.random.default_rng(10), length_m=0.045, n=400)
     line = dm.inspect_line(points)
     assert len(line.slices) == 1 and line.designation_hough == "CNS D13" and line.vote_share == 1.0
+    # measured 0.38 mm, the worst of seeds 10-29 (median 0.09 mm): one slice of 400 points
     assert distance_to_line(line.centreline_origin, axis_point, axis) < 0.5e-3
     with pytest.raises(ValueError):
         dm.inspect_line(points[:5])

@@ -7,9 +7,9 @@ import pytest
 from scipy import stats
 from scipy.spatial import cKDTree
 
-from rebar_synth.model import layouts, spec as spec_mod
+from rebar_synth.model import layouts, lod, rebar_tables, spec as spec_mod
 from rebar_synth.model.bar_geometry import Arc, Line
-from rebar_synth.truth.ground_truth import BarDistance, _primitives, rib_tolerance, sample_surface
+from rebar_synth.truth.ground_truth import BarDistance, _primitives, _sample_torus, rib_tolerance, sample_surface
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +34,7 @@ def test_samples_lie_on_the_nominal_surface_with_their_bar(layout):
     bars = spec_mod.bar_models(layouts.make_spec(layout, 1))
     samples = sample_surface(bars, 50_000, rng=np.random.default_rng(0))
     ids, distance = BarDistance(bars).query(samples.points)
-    assert distance.max() < 1e-6
+    assert distance.max() < 1e-9  # measured at most 3e-13 m: on the surface but for rounding
     assert np.array_equal(ids, samples.bar_id)
     assert np.allclose(np.linalg.norm(samples.normals, axis=1), 1.0)
     roles = {b.id: spec_mod.ROLES.index(b.role) for b in bars}
@@ -61,16 +61,15 @@ def test_bends_have_more_area_outside_than_inside(column_bars):
     """Pappus: the outer half of a bend holds phi*r*(pi*R + 2r), the inner phi*r*(pi*R - 2r)."""
     arc = next(p for b in column_bars for p in b.pieces if isinstance(p, Arc) and b.role == "tie")
     bar = next(b for b in column_bars if arc in b.pieces)
-    from rebar_synth.truth.ground_truth import _sample_torus
-
     points, _ = _sample_torus(arc, bar.radius, 200_000, np.random.default_rng(2))
     rel = points - arc.center
     in_plane = rel - np.outer(rel @ arc.normal, arc.normal)
     outer = np.linalg.norm(in_plane, axis=1) > arc.radius
     R, r = arc.radius, bar.radius
     expected = (np.pi * R + 2 * r) / (2 * np.pi * R)
-    assert outer.mean() == pytest.approx(expected, abs=0.005)
-    assert expected - 0.5 > 0.02  # the test would notice a naive (u, v)-uniform sampler
+    # 200,000 samples: a sampling error of 0.0011; measured 0.0004 off (0.002 at most over seeds 2-6)
+    assert outer.mean() == pytest.approx(expected, abs=0.004)
+    assert expected - 0.5 > 0.05  # 0.064 here: a naive (u, v)-uniform sampler would be 16 tolerances off
 
 
 def _patch_of(points, prims, bars):
@@ -100,7 +99,10 @@ def _patch_of(points, prims, bars):
 
 
 def test_distances_agree_with_a_brute_force_reference(small_bars):
-    """Against the nearest point of a 0.1 mm surface grid: never below it, at most 0.15 mm above."""
+    """Against the nearest point of a 0.1 mm surface grid: never below it, at most 0.01 mm above.
+
+    Beyond 1 mm from the surface a grid point 0.07 mm to the side lengthens the distance by under
+    0.003 mm; measured at most 0.0022 mm, and every point's bar agreed."""
     grid, grid_ids = _surface_grid(small_bars, step=1e-4)
     tree = cKDTree(grid)
     rng = np.random.default_rng(3)
@@ -112,8 +114,8 @@ def test_distances_agree_with_a_brute_force_reference(small_bars):
     ref_distance, ref_index = tree.query(queries)
     outside = ref_distance > 1e-3  # inside points: the grid cannot see the interior
     error = ref_distance[outside] - distance[outside]
-    assert error.min() > -1e-7 and error.max() < 1.5e-4
-    assert (ids[outside] == grid_ids[ref_index[outside]]).mean() > 0.999
+    assert error.min() > -1e-12 and error.max() < 1e-5
+    assert (ids[outside] != grid_ids[ref_index[outside]]).sum() <= 2  # of about 5,300
 
 
 def test_brute_force_over_every_chunk_matches_the_kd_tree(column_bars):
@@ -194,4 +196,20 @@ def test_the_fast_query_is_exact_near_the_steel_and_close_beyond(column_bars):
     assert near.sum() > 3000
     assert np.allclose(fast[near], exact[near], atol=1e-12) and np.array_equal(ids_fast[near], ids_exact[near])
     excess = fast[~near] - exact[~near]
-    assert excess.min() > -1e-12 and np.median(excess) < 1e-3 and excess.max() < 0.05
+    # measured: exact for more than half of the far points, at most 23 mm over (the nearest chunk's bound)
+    assert excess.min() > -1e-12 and np.median(excess) < 1e-9 and excess.max() < 0.03
+
+
+@pytest.mark.parametrize("rib_type", [t for t in spec_mod.RIB_TYPES if t != "plain"])
+def test_ribs_are_modelled_from_two_pixels_and_finely_from_six(rib_type):
+    """model/lod.py's thresholds tested at their values: 2 px of rib height for ribs, 6 px for full detail."""
+    assert (lod.RIB_MIN_PIXELS, lod.FULL_RIB_PIXELS) == (2.0, 6.0)
+    for size in rebar_tables.BAR_SIZES.values():
+        radius, rib = size.diameter_mm / 2000, size.rib_height_mm / 1000
+
+        def level(rib_px):
+            return lod.resolve("auto", rib / rib_px, radius, rib, rib_type).level
+
+        assert [level(px) for px in (1.999, 2.0, 2.001, 5.999, 6.0)] == ["plain", "coarse", "coarse", "coarse",
+                                                                          "full"], size.designation
+        assert lod.resolve("auto", rib / 6.0, radius, rib, "plain").level == "plain"  # nothing to model
