@@ -10,6 +10,7 @@ the `depth` reconstruction mode, with no antialiasing blending ids.
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -158,9 +159,7 @@ def render_views(scene, cameras, folder: Path, image_format: str = "png",
     leaves out the render times Cycles stamps into them (same seed, same bytes)
     and makes JPEG a single lossy step.
     """
-    import tempfile
-
-    import cv2
+    import cv2  # 0.13 s to import, and operators/capture.py imports this module at Blender's register time
 
     _, suffix = IMAGE_FORMATS[image_format]
     settings = scene.render.image_settings

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 import pytest
 
+from rebar_synth.common.errors import UserError
 from rebar_synth.recon import dense_cpu as dc
 
 WIDTH, HEIGHT = 320, 240
@@ -215,9 +216,11 @@ def test_plane_depth_within_one_percent(ground, sweep):
     depth, _ = ground.view_depth(dc.StereoOptions(sweep=sweep), details=details)
     share, error = report(f"plane, {sweep} {details['planes']} planes", depth, ground.depths[0],
                           ground.surface[0] == 0)
-    assert share >= 0.8
-    assert np.mean(error < 0.01) >= 0.99
-    assert np.median(error) < 0.002  # half a pixel of disparity is about 0.8 %: the pixel centres line up
+    # measured (fronto, auto): valid 91.8 %, 91.7 %; within 1 % 99.93 %, 100 %; median 0.085 %, 0.022 %.
+    # Half a pixel of disparity is about 0.8 %, so the median shows the pixel centres line up.
+    assert share >= 0.88
+    assert np.mean(error < 0.01) >= 0.997
+    assert np.median(error) < 0.0012
 
 
 @pytest.mark.parametrize("sweep", ["fronto", "auto"])
@@ -225,10 +228,11 @@ def test_cylinder_depth_within_one_percent(cylinder, sweep):
     depth, _ = cylinder.view_depth(dc.StereoOptions(sweep=sweep))
     truth, surface = cylinder.depths[0], cylinder.surface[0]
     share, error = report(f"cylinder, {sweep}", depth, truth, surface == 0)
-    assert share >= 0.75
-    assert np.mean(error < 0.01) >= 0.99
+    # measured (fronto, auto): valid 85.5 %, 85.6 %; within 1 % 99.97 % on the cylinder, 100 % behind it
+    assert share >= 0.82
+    assert np.mean(error < 0.01) >= 0.997
     _, ground_error = report(f"plane behind the cylinder, {sweep}", depth, truth, surface == 1)
-    assert np.mean(ground_error < 0.01) >= 0.99
+    assert np.mean(ground_error < 0.01) >= 0.997
 
 
 def test_plane_normals_within_a_few_degrees(ground):
@@ -237,7 +241,7 @@ def test_plane_normals_within_a_few_degrees(ground):
     valid = depth > 0
     angles = np.degrees(np.arccos(np.clip(normals[valid] @ truth, -1, 1)))
     print(f"plane normals: median {np.median(angles):.2f} deg, p95 {np.percentile(angles, 95):.2f} deg")
-    assert np.median(angles) < 2.0 and np.percentile(angles, 95) < 6.0
+    assert np.median(angles) < 1.3 and np.percentile(angles, 95) < 3.0  # measured 0.94 and 2.13 deg
     rays = dc.pixel_rays(ground.K, ground.width, ground.height)
     assert (np.einsum("ahw,hwa->hw", rays, normals)[valid] < 0).all()  # towards the camera
     assert (normals[~valid] == 0).all()
@@ -271,11 +275,11 @@ def test_geometric_filter_drops_a_wrong_patch_and_keeps_the_rest(ground):
     rest[98:142, 138:192] = False  # the patch, and a pixel of slack for the projections at its border
     kept = (filtered[0] > 0)[rest].mean()
     print(f"geometric filter: kept {kept:.1%} of the correct pixels of the reference")
-    assert kept > 0.9
+    assert kept > 0.93  # measured 95.6 %
     # another view loses at most what the wrong patch covered: compare with the filter on clean maps
     depths[0] = ground.depths[0]
     clean = dc.geometric_filter(depths, ground.K, ground.poses, neighbours, min_consistent=2)
-    assert (filtered[1] > 0).sum() >= 0.97 * (clean[1] > 0).sum()
+    assert (filtered[1] > 0).sum() >= 0.995 * (clean[1] > 0).sum()  # measured: none lost
     # one neighbour confirming is not enough where two are asked for
     assert not dc.geometric_filter(depths[:2], ground.K, ground.poses[:2], [[1], [0]], min_consistent=2)[0].any()
 
@@ -334,8 +338,6 @@ def test_dominant_plane_finds_the_ground_among_bars():
 
 
 def test_options_name_a_wrong_sweep():
-    from rebar_synth.common.errors import UserError
-
     with pytest.raises(UserError, match="stereo.sweep.*allowed: auto, scene, fronto, both"):
         dc.StereoOptions(sweep="sideways")
 
@@ -352,9 +354,10 @@ def test_dense_depth_maps_reports_progress_filters_and_stops(ground):
         assert depth.shape == (HEIGHT, WIDTH) and depth.dtype == np.float32
         assert normals.shape == (HEIGHT, WIDTH, 3) and normals.dtype == np.float32
         valid = depth > 0
-        assert valid.mean() > 0.6
-        assert np.mean(relative_error(depth, truth)[valid] < 0.01) > 0.995
-        assert np.linalg.norm(normals[valid], axis=1) == pytest.approx(1, abs=1e-4)
+        # measured: valid 80.5-92.6 % of each view, every valid pixel within 1 %, unit normals to 6e-8
+        assert valid.mean() > 0.75
+        assert np.mean(relative_error(depth, truth)[valid] < 0.01) > 0.999
+        assert np.linalg.norm(normals[valid], axis=1) == pytest.approx(1, abs=1e-6)
         assert (normals[~valid] == 0).all()
     with pytest.raises(KeyboardInterrupt):
         dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points, should_stop=lambda: True)
@@ -365,11 +368,11 @@ def test_without_points_the_sweep_is_fronto_parallel_and_still_accurate(ground):
                                dc.StereoOptions(neighbours=2, min_consistent=1))
     depth = maps[0][0]
     valid = depth > 0
-    assert valid.mean() > 0.5
-    assert np.mean(relative_error(depth, ground.depths[0])[valid] < 0.01) > 0.99
+    assert valid.mean() > 0.8  # measured 86.0 %
+    assert np.mean(relative_error(depth, ground.depths[0])[valid] < 0.01) > 0.999  # measured all
 
 
-@pytest.mark.parametrize("width, height, limit_s", [(320, 240, 4.0), (640, 480, 15.0)])
+@pytest.mark.parametrize("width, height, limit_s", [(320, 240, 2.0), (640, 480, 10.0)])
 def test_seconds_per_view(width, height, limit_s):
     """One view with 4 neighbours, both plane families, on the cylinder lying on the ground; printed for the record."""
     radius = 0.05
@@ -383,4 +386,6 @@ def test_seconds_per_view(width, height, limit_s):
         error = relative_error(depth, scene.depths[0])[depth > 0]
         print(f"{width} x {height}, {sweep} planes: {seconds:.2f} s per view, {details['planes']} planes, "
               f"valid {np.mean(depth > 0):.1%}, within 1 % {np.mean(error < 0.01):.2%}")
-        assert seconds < limit_s  # loose: the machine is shared; the measured figures are in the report
+        # measured 0.25-0.33 s and 0.87-1.99 s on 2 shared cores; the limits leave 5-6 times that for a
+        # slower or busier machine
+        assert seconds < limit_s

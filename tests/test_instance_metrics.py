@@ -27,6 +27,7 @@ from rebar_synth.inspection.instance_metrics import (
     load_prediction,
     prediction_from_instances,
 )
+from rebar_synth.truth.labels import SEMANTIC_CLASSES
 
 CLASSES = instance_metrics.PRODUCT_CLASSES
 MAIN, TIE = 2, 4
@@ -223,8 +224,6 @@ def test_prediction_masks_outside_the_sample_are_refused():
 
 
 def test_product_classes_match_the_semantic_table():
-    from rebar_synth.truth.labels import SEMANTIC_CLASSES
-
     assert instance_metrics.PRODUCT_CLASSES == {k: v for k, v in SEMANTIC_CLASSES.items() if k >= 2}
 
 

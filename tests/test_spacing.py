@@ -1,4 +1,4 @@
-"""Spacing between centre lines and which bars are neighbours (core/spacing.py)."""
+"""Spacing between centre lines and which bars are neighbours (inspection/spacing.py)."""
 
 import numpy as np
 
@@ -12,7 +12,8 @@ def _vertical(owner, x, y, length=1.0):
 def test_spacing_is_the_mean_distance_over_the_overlap_and_none_when_apart():
     a = Piece(1, np.array([0.0, 0, 0]), np.array([1.0, 0, 0]))
     tilted = Piece(2, np.array([0.0, 0.10, 0]), np.array([1.0, 0.12, 0]))  # 0.10 to 0.12 m away
-    assert abs(spacing(a, tilted) - 0.11) < 1e-4
+    # measured 0.11 - 6.5e-6 m: the distance is taken across the lines' bisector, not across the first line
+    assert abs(spacing(a, tilted) - 0.11) < 2e-5
     assert spacing(a, Piece(3, np.array([0.0, 0, 0]), np.array([0.0, 1.0, 0]))) is None  # crossing
     assert spacing(a, Piece(4, np.array([2.0, 0.1, 0]), np.array([3.0, 0.1, 0]))) is None  # no overlap
 
