@@ -7,16 +7,14 @@ Nothing heavy is imported until ``register`` runs.
 
 
 def register():
-    from . import operators, panels, props
+    from . import operators, panels  # bpy and the UI: imported at register time, not by the command line
 
-    props.register()
     operators.register()
     panels.register()
 
 
 def unregister():
-    from . import operators, panels, props
+    from . import operators, panels  # imported at register time, as above
 
     panels.unregister()
     operators.unregister()
-    props.unregister()

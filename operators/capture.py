@@ -11,6 +11,8 @@ import numpy as np
 from ..capture import cameras as cam, camera_files, render_presets
 from ..common.errors import UserError
 from ..model.spec import bar_models, check
+from ..scene import render
+from .stage import ModalOrWait, StageOperator, report_done, report_error
 
 
 def scene_spec(scene) -> dict:
@@ -20,10 +22,9 @@ def scene_spec(scene) -> dict:
     return check(json.loads(text))
 
 
-def sample_views(scene, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
+def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
     from ..truth.ground_truth import BarDistance  # scipy: imported on use, not at register time
 
-    spec = scene_spec(scene)
     bars = bar_models(spec)
     capture = cam.CaptureSettings(sampler=settings.sampler, views=settings.views,
                                   distance_m=(settings.distance_near_m, settings.distance_far_m)).check()
@@ -32,102 +33,84 @@ def sample_views(scene, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
     return intrinsics, [v["camera_to_world_opencv"] for v in views]
 
 
-class REBAR_OT_sample_cameras(bpy.types.Operator):
+class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
     """Place camera objects around the rebar with the chosen sampler (visibility-checked)"""
 
     bl_idname = "rebar_synth.sample_cameras"
     bl_label = "Sample Cameras"
-    bl_options = {"REGISTER", "UNDO"}
 
-    def execute(self, context):
-        from ..truth.ground_truth import rib_tolerance
-        from ..scene import render
+    def run(self, context, settings) -> str:
+        from ..truth.ground_truth import rib_tolerance  # scipy: imported on use, not at register time
 
-        settings = context.scene.rebar_synth
-        try:
-            intrinsics, poses = sample_views(context.scene, settings)
-        except UserError as exc:
-            settings.capture_status = f"Error: {exc}"
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
-        spec = json.loads(context.scene["rebar_synth_spec"])
+        spec = scene_spec(context.scene)
+        intrinsics, poses = sample_views(spec, settings)
         geometry = spec["geometry"]
         ribs = rib_tolerance(bar_models(spec), geometry["level_of_detail"], geometry["target_gsd_mm"] / 1000)
         chosen = render_presets.resolve(settings.preset, ribs_modelled=ribs > 0)
         render.configure(context.scene, intrinsics, render_presets.preset(chosen), spec["seed"])
         render.place_cameras(context.scene, intrinsics, poses)
-        settings.capture_status = f"{len(poses)} cameras placed ({settings.sampler})"
-        return {"FINISHED"}
+        return f"{len(poses)} cameras placed ({settings.sampler})"
 
 
-class REBAR_OT_render_views(bpy.types.Operator):
+def placed_cameras() -> list:
+    collection = bpy.data.collections.get(render.CAMERAS_COLLECTION)
+    if collection is None or not collection.objects:
+        raise UserError("none placed yet; press Sample Cameras first", field="cameras")
+    return sorted(collection.objects, key=lambda o: o.name)
+
+
+def images_folder(settings) -> Path:
+    folder = Path(bpy.path.abspath(settings.render_dir))
+    try:
+        (folder / "images").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot write to '{folder}' ({exc.strerror})", field="Render Folder") from None
+    return folder
+
+
+def write_cameras(scene, folder: Path, cameras: list) -> None:
+    intrinsics = cam.phone_intrinsics(scene.render.resolution_x, scene.render.resolution_y)
+    poses = [np.array(c.matrix_world) @ cam.OPENCV_TO_BLENDER for c in cameras]
+    names = [f"images/{k:04d}.png" for k in range(len(cameras))]
+    camera_files.write_cameras_json(folder / "cameras.json", intrinsics, poses, names)
+
+
+class REBAR_OT_render_views(ModalOrWait, bpy.types.Operator):
     """Render every sampled camera to the render folder, with cameras.json; Esc cancels"""
 
     bl_idname = "rebar_synth.render_views"
     bl_label = "Render Views"
 
-    _timer = None
-    _index = 0
-
-    def invoke(self, context, event):
-        from ..scene.render import CAMERAS_COLLECTION
-
-        collection = bpy.data.collections.get(CAMERAS_COLLECTION)
-        if collection is None or not collection.objects:
-            self.report({"ERROR"}, "cameras: none placed yet; press Sample Cameras first")
-            return {"CANCELLED"}
-        self.cameras = sorted(collection.objects, key=lambda o: o.name)
-        self.folder = Path(bpy.path.abspath(context.scene.rebar_synth.render_dir))
+    def execute(self, context):
+        settings = context.scene.rebar_synth.capture
         try:
-            (self.folder / "images").mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            self.report({"ERROR"}, f"Render Folder: cannot write to '{self.folder}' ({exc.strerror})")
-            return {"CANCELLED"}
-        self._index = 0
-        context.window_manager.progress_begin(0, len(self.cameras))
-        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-        context.window_manager.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context):  # headless and scripted use: render them all at once
-        from ..scene.render import CAMERAS_COLLECTION, render_views
-
-        cameras = sorted(bpy.data.collections[CAMERAS_COLLECTION].objects, key=lambda o: o.name)
-        folder = Path(bpy.path.abspath(context.scene.rebar_synth.render_dir))
-        render_views(context.scene, cameras, folder / "images")
-        self._write_cameras(context, folder, cameras)
-        return {"FINISHED"}
+            self.cameras, self.folder = placed_cameras(), images_folder(settings)
+        except UserError as exc:
+            return report_error(self, settings, str(exc))
+        self.rendered = 0
+        if self.wait:
+            render.render_views(context.scene, self.cameras, self.folder / "images")
+            self.rendered = len(self.cameras)
+            return self._finish(context)
+        return self.start_ticks(context, len(self.cameras), every_s=0.1)
 
     def modal(self, context, event):
-        from ..scene.render import render_views
-
-        settings = context.scene.rebar_synth
         if event.type == "ESC":
-            return self._finish(context, f"cancelled after {self._index} of {len(self.cameras)} views", {"CANCELLED"})
+            self.stop_ticks(context)
+            context.scene.rebar_synth.capture.status = f"cancelled after {self.rendered} of {len(self.cameras)} views"
+            return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        camera = self.cameras[self._index]
-        render_views(context.scene, [camera], self.folder / "images", start=self._index)
-        self._index += 1
-        context.window_manager.progress_update(self._index)
-        settings.capture_status = f"rendered {self._index} of {len(self.cameras)}"
-        if self._index == len(self.cameras):
-            self._write_cameras(context, self.folder, self.cameras)
-            return self._finish(context, f"{self._index} views in {self.folder}", {"FINISHED"})
-        return {"RUNNING_MODAL"}
+        render.render_views(context.scene, [self.cameras[self.rendered]], self.folder / "images", start=self.rendered)
+        self.rendered += 1
+        context.window_manager.progress_update(self.rendered)
+        context.scene.rebar_synth.capture.status = f"rendered {self.rendered} of {len(self.cameras)}"
+        return self._finish(context) if self.rendered == len(self.cameras) else {"RUNNING_MODAL"}
 
-    def _write_cameras(self, context, folder, cameras):
-        from ..capture.cameras import OPENCV_TO_BLENDER
+    def cancel(self, context):  # Blender ends the modal run (a new file, quit)
+        self.stop_ticks(context)
 
-        scene = context.scene
-        intrinsics = cam.phone_intrinsics(scene.render.resolution_x, scene.render.resolution_y)
-        poses = [np.array(c.matrix_world) @ OPENCV_TO_BLENDER for c in cameras]
-        names = [f"images/{k:04d}.png" for k in range(len(cameras))]
-        camera_files.write_cameras_json(folder / "cameras.json", intrinsics, poses, names)
-
-    def _finish(self, context, message, result):
-        context.window_manager.event_timer_remove(self._timer)
-        context.window_manager.progress_end()
-        context.scene.rebar_synth.capture_status = message
-        self.report({"INFO"}, f"Rebar Synth: {message}")
-        return result
+    def _finish(self, context) -> set[str]:
+        self.stop_ticks(context)
+        write_cameras(context.scene, self.folder, self.cameras)
+        return report_done(self, context.scene.rebar_synth.capture, f"{self.rendered} views in {self.folder}")

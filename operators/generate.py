@@ -6,12 +6,13 @@ from pathlib import Path
 
 import bpy
 
-from ..model import appearance, layouts, spec as spec_mod
 from ..common.errors import UserError
+from ..model import appearance, layouts, spec as spec_mod
+from .stage import StageOperator
 
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 
-# Which panel settings are parameters of which layout rule.
+# Which Generate settings are parameters of which layout rule.
 LAYOUT_SETTINGS = {
     "slab": ("bars_x", "bars_y", "spacing_x_m", "spacing_y_m", "chairs", "bow_m"),
     "column": ("width_m", "height_m", "bars_per_side", "tie_spacing_m", "lap_splices", "main_designation"),
@@ -21,7 +22,7 @@ LAYOUT_SETTINGS = {
 
 
 def settings_to_spec(settings) -> dict:
-    """The validated spec the panel's settings describe."""
+    """The validated spec the Generate settings describe."""
     if settings.source == "SPEC":
         if not settings.spec_path:
             raise UserError("choose a spec.json file", field="spec")
@@ -43,32 +44,23 @@ def settings_to_spec(settings) -> dict:
         lighting_type={"SEED": None, "HDRI": "hdri", "SKY": "sky"}[settings.lighting])
 
 
-class REBAR_OT_generate_scene(bpy.types.Operator):
+class REBAR_OT_generate_scene(StageOperator, stage="generate"):
     """Build the rebar scene from the layout rule or spec file, replacing the previous one"""
 
     bl_idname = "rebar_synth.generate_scene"
     bl_label = "Generate Rebar Scene"
-    bl_options = {"REGISTER", "UNDO"}
 
-    def execute(self, context):
-        from ..scene import build
+    def run(self, context, settings) -> str:
+        from ..scene import build  # geometry nodes and scipy: imported on use, not at register time
 
-        settings = context.scene.rebar_synth
+        document = settings_to_spec(settings)
         window_manager = context.window_manager
+        window_manager.progress_begin(0, 100)
         try:
-            document = settings_to_spec(settings)
-            window_manager.progress_begin(0, 100)
-            try:
-                result = build.build(document, assets_dir=ASSETS_DIR, scene=context.scene,
-                                     progress=lambda f: window_manager.progress_update(int(100 * f)))
-            finally:
-                window_manager.progress_end()
-        except UserError as exc:
-            settings.status = f"Error: {exc}"
-            self.report({"ERROR"}, str(exc))
-            return {"CANCELLED"}
+            result = build.build(document, assets_dir=ASSETS_DIR, scene=context.scene,
+                                 progress=lambda f: window_manager.progress_update(int(100 * f)))
+        finally:
+            window_manager.progress_end()
         levels = sorted({d.level for d in result.details.values()})
-        settings.status = (f"{len(result.bar_objects)} bars, {document['layout']['rule']} seed {document['seed']}, "
-                           f"detail {'/'.join(levels)}")
-        self.report({"INFO"}, f"Rebar Synth: {settings.status}")
-        return {"FINISHED"}
+        return (f"{len(result.bar_objects)} bars, {document['layout']['rule']} seed {document['seed']}, "
+                f"detail {'/'.join(levels)}")

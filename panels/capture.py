@@ -1,56 +1,36 @@
-"""Capture and Dataset panels of the Rebar tab."""
+"""Capture: how cameras are sampled around the built scene, the render preset, and the render folder."""
 
 import bpy
+from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
+
+from .base import RebarPanel, StageSettings, draw_props
 
 
-class VIEW3D_PT_rebar_synth_capture(bpy.types.Panel):
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Rebar"
+class RebarSynthCaptureSettings(StageSettings, bpy.types.PropertyGroup):
+    sampler: EnumProperty(name="Sampler", default="orbit", items=[
+        ("orbit", "Orbit", "Rings around the target at set elevations"),
+        ("hemisphere", "Hemisphere", "A shell between two distances, evenly spread, with jitter"),
+        ("walk", "Walk", "A person with a phone walking around the structure, frames 5-10 cm apart")])
+    views: IntProperty(name="Views", min=1, max=2000, default=48)
+    distance_near_m: FloatProperty(name="Nearest", min=0.05, max=50.0, default=0.6, unit="LENGTH")
+    distance_far_m: FloatProperty(name="Farthest", min=0.05, max=50.0, default=0.8, unit="LENGTH")
+    resolution_x: IntProperty(name="Width", min=16, max=8192, default=640, subtype="PIXEL")
+    resolution_y: IntProperty(name="Height", min=16, max=8192, default=480, subtype="PIXEL")
+    preset: EnumProperty(name="Render Preset", default="auto", items=[
+        ("auto", "Auto", "Draft, or Standard where the level of detail models ribs"),
+        ("draft", "Draft", "8 samples, fast denoiser"), ("standard", "Standard", "16 samples, denoised"),
+        ("final", "Final", "64 samples, denoised, 8 bounces")])
+    render_dir: StringProperty(name="Render Folder", subtype="DIR_PATH", default="//renders/")
+
+
+class VIEW3D_PT_rebar_synth_capture(RebarPanel, stage="capture"):
     bl_label = "Capture"
 
-    def draw(self, context):
-        settings = context.scene.rebar_synth
-        layout = self.layout
-        layout.use_property_split = True
-        layout.prop(settings, "sampler")
-        layout.prop(settings, "views")
-        column = layout.column(align=True)
-        column.prop(settings, "distance_near_m")
-        column.prop(settings, "distance_far_m")
-        column = layout.column(align=True)
-        column.prop(settings, "resolution_x")
-        column.prop(settings, "resolution_y")
+    def draw_settings(self, layout, settings):
+        draw_props(layout, settings, ("sampler", "views"))
+        draw_props(layout, settings, ("distance_near_m", "distance_far_m"), align=True)
+        draw_props(layout, settings, ("resolution_x", "resolution_y"), align=True)
         layout.prop(settings, "preset")
         layout.operator("rebar_synth.sample_cameras", icon="CAMERA_DATA")
         layout.prop(settings, "render_dir")
         layout.operator("rebar_synth.render_views", icon="RENDER_STILL")
-        if settings.capture_status:
-            layout.label(text=settings.capture_status,
-                         icon="ERROR" if settings.capture_status.startswith("Error") else "INFO")
-
-
-class VIEW3D_PT_rebar_synth_dataset(bpy.types.Panel):
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Rebar"
-    bl_label = "Dataset"
-
-    def draw(self, context):
-        settings = context.scene.rebar_synth
-        layout = self.layout
-        layout.use_property_split = True
-        layout.prop(settings, "mode")
-        if settings.mode == "sfm-mvs":
-            layout.prop(settings, "pose_source")
-        layout.prop(settings, "count")
-        layout.prop(settings, "workers")
-        layout.prop(settings, "dataset_dir")
-        layout.label(text="Uses the layout and seed of Generate and the camera settings of Capture")
-        if settings.dataset_running:
-            layout.operator("rebar_synth.cancel_dataset", icon="CANCEL")
-        else:
-            layout.operator("rebar_synth.generate_dataset", icon="FILE_VOLUME")
-        if settings.dataset_status:
-            layout.label(text=settings.dataset_status,
-                         icon="ERROR" if settings.dataset_status.startswith("Error") else "INFO")

@@ -1,30 +1,29 @@
-"""Inspect panel of the Rebar tab: design, scan, tolerances, run; the result is coloured on the scan."""
+"""Inspect: design, scan, tolerances, run in a background process; the result is coloured on the scan."""
 
 import bpy
+from bpy.props import FloatProperty, StringProperty
+
+from .base import RebarPanel, StageSettings, draw_props, draw_run_button
 
 
-class VIEW3D_PT_rebar_synth_inspect(bpy.types.Panel):
-    bl_space_type = "VIEW_3D"
-    bl_region_type = "UI"
-    bl_category = "Rebar"
+class RebarSynthInspectSettings(StageSettings, bpy.types.PropertyGroup):
+    design_path: StringProperty(name="Design", subtype="FILE_PATH",
+                                description="As-designed spec (.json, a sample's design.json) or IFC (.ifc)")
+    scan_path: StringProperty(name="Scan", subtype="DIR_PATH", description="A sample folder with points.ply")
+    report_dir: StringProperty(name="Report Folder", subtype="DIR_PATH", default="//inspection/")
+    spacing_tolerance_mm: FloatProperty(name="Spacing Tolerance (mm)", min=0.0, max=1000.0, default=15.0,
+                                        description="Bar spacing tolerance: the larger of this and the ratio")
+    spacing_tolerance_ratio: FloatProperty(name="Spacing Tolerance Ratio", min=0.0, max=1.0, default=0.10)
+    tie_tolerance_share: FloatProperty(name="Tie Tolerance (share of member)", min=0.0, max=1.0, default=1 / 12,
+                                       description="Tie and stirrup spacing tolerance (ACI 117: 1/12)")
+
+
+class VIEW3D_PT_rebar_synth_inspect(RebarPanel, stage="inspect"):
     bl_label = "Inspect"
 
-    def draw(self, context):
-        settings = context.scene.rebar_synth
-        layout = self.layout
-        layout.use_property_split = True
-        layout.prop(settings, "design_path")
-        layout.prop(settings, "scan_path")
-        layout.prop(settings, "report_dir")
-        column = layout.column(align=True)
-        column.prop(settings, "spacing_tolerance_mm")
-        column.prop(settings, "spacing_tolerance_ratio")
-        column.prop(settings, "tie_tolerance_share")
-        if settings.inspect_running:
-            layout.operator("rebar_synth.cancel_inspection", icon="CANCEL")
-        else:
-            layout.operator("rebar_synth.inspect_scan", icon="VIEWZOOM")
-        if settings.inspect_status:
-            layout.label(text=settings.inspect_status,
-                         icon="ERROR" if settings.inspect_status.startswith("Error") else "INFO")
+    def draw_settings(self, layout, settings):
+        draw_props(layout, settings, ("design_path", "scan_path", "report_dir"))
+        draw_props(layout, settings, ("spacing_tolerance_mm", "spacing_tolerance_ratio", "tie_tolerance_share"),
+                   align=True)
+        draw_run_button(layout, "rebar_synth.inspect_scan", self.stage, icon="VIEWZOOM")
         layout.label(text="Points: green within tolerance, red issue, blue unmatched (Attribute colour)")

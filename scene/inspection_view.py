@@ -12,7 +12,7 @@ from ..formats import ply
 
 OBJECT_NAME = "Rebar Inspection"
 MAX_POINTS = 300_000  # a viewport cloud: enough to read every bar, light enough to orbit
-# POINT_NOT_REBAR, POINT_OK, POINT_ISSUE, POINT_UNMATCHED (core.inspection)
+# POINT_NOT_REBAR, POINT_OK, POINT_ISSUE, POINT_UNMATCHED (inspection.design_check)
 STATUS_COLOURS = np.array([[0.55, 0.55, 0.55, 1], [0.1, 0.75, 0.2, 1], [0.9, 0.1, 0.1, 1], [0.2, 0.4, 0.9, 1]],
                           dtype=np.float32)
 
@@ -20,13 +20,12 @@ STATUS_COLOURS = np.array([[0.55, 0.55, 0.55, 1], [0.1, 0.75, 0.2, 1], [0.9, 0.1
 def show_report(report_dir: Path, scan: Path) -> int:
     """Show the scan coloured by the report in ``report_dir``; returns its number of issues."""
     report = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
-    data = ply.read(scan / "points.ply" if scan.is_dir() else scan)
+    points = ply.read_xyz(scan / "points.ply" if scan.is_dir() else scan)
     status = np.load(report_dir / "point_status.npy")
-    points = np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float32)
     if report["registration"].get("registered"):
         matrix = np.asarray(report["registration"]["scan_to_design"])
-        points = (points @ matrix[:, :3].T + matrix[:, 3]).astype(np.float32)
-    show_points(points, status)
+        points = points @ matrix[:, :3].T + matrix[:, 3]
+    show_points(points.astype(np.float32), status)
     return len(report["issues"])
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -24,7 +25,8 @@ def _registered(bpy) -> dict:
     return {
         "operator": operator_exists(),
         "panel": bpy.types.Panel.bl_rna_get_subclass_py("VIEW3D_PT_rebar_synth_generate") is not None,
-        "settings": bpy.types.PropertyGroup.bl_rna_get_subclass_py("RebarSynthSettings") is not None,
+        "settings": all(bpy.types.PropertyGroup.bl_rna_get_subclass_py(f"RebarSynth{stage}Settings") is not None
+                        for stage in ("", "Generate", "Capture", "Dataset", "Inspect")),
         "scene property": hasattr(bpy.types.Scene, "rebar_synth"),
     }
 
@@ -54,7 +56,7 @@ def test_the_operator_builds_and_rebuilds_from_the_panel_settings(empty_blend):
 
     rebar_synth.register()
     try:
-        settings = bpy.context.scene.rebar_synth
+        settings = bpy.context.scene.rebar_synth.generate
         settings.layout = "column"
         settings.params_from_seed = False
         settings.bars_per_side = 4
@@ -82,12 +84,12 @@ INSTALLED_CHECK = textwrap.dedent("""
                                                     enable_on_install=True) == {"FINISHED"}
     module = sys.modules["bl_ext.user_default.rebar_synth"]
     assert module.__file__.startswith(user_dir), module.__file__
-    bpy.context.scene.rebar_synth.layout = "wall"
+    bpy.context.scene.rebar_synth.generate.layout = "wall"
     assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
     operator_module = type(bpy.context.scene.rebar_synth).__module__
     assert operator_module.startswith("bl_ext.user_default.rebar_synth"), operator_module
     bars = bpy.data.collections["Rebar Synth Bars"].objects
-    print("INSTALLED-OK", len(bars), bpy.context.scene.rebar_synth.status)
+    print("INSTALLED-OK", len(bars), bpy.context.scene.rebar_synth.generate.status)
 """)
 
 
@@ -113,22 +115,20 @@ def test_the_built_zip_installs_as_an_extension_and_its_operator_runs(tmp_path):
 
 def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):
     bpy = empty_blend
-    import json
-
     import numpy as np
     import rebar_synth
 
     rebar_synth.register()
     try:
-        settings = bpy.context.scene.rebar_synth
-        settings.params_from_seed, settings.bars_x, settings.bars_y = False, 3, 3
+        generate, capture = bpy.context.scene.rebar_synth.generate, bpy.context.scene.rebar_synth.capture
+        generate.params_from_seed, generate.bars_x, generate.bars_y = False, 3, 3
         assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
-        settings.views, settings.resolution_x, settings.resolution_y = 3, 160, 120
-        settings.distance_near_m, settings.distance_far_m = 0.5, 0.6
+        capture.views, capture.resolution_x, capture.resolution_y = 3, 160, 120
+        capture.distance_near_m, capture.distance_far_m = 0.5, 0.6
         assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
         cameras = sorted(bpy.data.collections["Rebar Synth Cameras"].objects, key=lambda o: o.name)
-        assert len(cameras) == 3 and settings.capture_status == "3 cameras placed (orbit)"
-        settings.render_dir = str(tmp_path / "renders")
+        assert len(cameras) == 3 and capture.status == "3 cameras placed (orbit)"
+        capture.render_dir = str(tmp_path / "renders")
         assert bpy.ops.rebar_synth.render_views() == {"FINISHED"}
         assert sorted(p.name for p in (tmp_path / "renders" / "images").iterdir()) == ["0000.png", "0001.png", "0002.png"]
         frames = json.loads((tmp_path / "renders" / "cameras.json").read_text())["frames"]
@@ -138,24 +138,20 @@ def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):
         rebar_synth.unregister()
 
 
-def test_the_dataset_panel_runs_the_dataset_command_with_its_settings(empty_blend, tmp_path):
+def test_headless_the_dataset_operator_waits_for_its_background_run(empty_blend, tmp_path):
+    """No window delivers timer events in a headless Blender: execute runs the child to its end."""
     bpy = empty_blend
-    import json
-
     import rebar_synth
-    from rebar_synth.operators.dataset import dataset_command
 
     rebar_synth.register()
     try:
         settings = bpy.context.scene.rebar_synth
-        settings.mode, settings.count, settings.views = "mesh", 2, 4
-        settings.resolution_x, settings.resolution_y = 160, 120
-        settings.dataset_dir = str(tmp_path / "dataset")
-        progress = tmp_path / "progress.json"
-        command = dataset_command(settings, progress)
+        settings.dataset.mode, settings.dataset.count, settings.capture.views = "mesh", 2, 4
+        settings.capture.resolution_x, settings.capture.resolution_y = 160, 120
+        settings.dataset.out_dir = str(tmp_path / "dataset")
+        assert bpy.ops.rebar_synth.generate_dataset() == {"FINISHED"}
+        assert settings.dataset.status == f"2 of 2 samples in {tmp_path / 'dataset'}"
     finally:
         rebar_synth.unregister()
-    run = subprocess.run(command, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr
-    assert json.loads(progress.read_text()) == {"done": 2, "total": 2, "failed": 0, "state": "finished"}
-    assert (tmp_path / "dataset" / "dataset.json").is_file()
+    document = json.loads((tmp_path / "dataset" / "dataset.json").read_text())
+    assert [s["status"] for s in document["samples"]] == ["ok", "ok"]
