@@ -1,10 +1,10 @@
 """The ``sfm-mvs`` reconstruction: the point cloud a user makes from the photographs.
 
-SfM (core/sfm.py) -> into the ground-truth frame (pose source) -> dense depth
-maps and fusion (core/dense.py) -> optional ICP.  The pose source decides how
+SfM (recon/sfm.py) -> into the ground-truth frame (pose source) -> dense depth
+maps and fusion (recon/dense.py) -> optional ICP.  The pose source decides how
 the model reaches the true frame:
 - ``gt-align``: a similarity from the SfM cameras to the true ones (centres, then orientations:
-  core/align.py);
+  recon/align.py);
 - ``apriltag``: only what a site has — the tag placed in the scene, its
   corners triangulated with the SfM poses, scale = known size / reconstructed
   size (the inspection paper's calibration); the true cameras only measure it;
