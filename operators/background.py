@@ -35,6 +35,7 @@ from .stage import ModalOrWait, OfStage, report_done, report_error, stage_settin
 
 # A child that exited with the CLI's Ctrl-C code (cli.main.EXIT_CANCELLED), or was killed by a signal.
 CANCELLED_RETURNCODES = (130, -signal.SIGINT, -signal.SIGTERM)
+PROGRESS_NAME, STDERR_NAME = "progress.json", "stderr.txt"  # in the child's temporary folder
 
 
 @dataclass
@@ -47,13 +48,13 @@ class Child:
 
     @classmethod
     def start(cls, command: list[str], folder: Path) -> Child:
-        with open(folder / "stderr.txt", "w", encoding="utf-8") as stderr:
+        with open(folder / STDERR_NAME, "w", encoding="utf-8") as stderr:
             process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr, text=True)
         return cls(process, folder)
 
     @property
     def progress_file(self) -> Path:
-        return self.folder / "progress.json"
+        return self.folder / PROGRESS_NAME
 
     def running(self) -> bool:
         return self.process.poll() is None
@@ -79,7 +80,7 @@ class Child:
 
     def last_error_line(self) -> str:
         """The last line of the child's stderr, without the CLI's ``error: `` (the status line says Error)."""
-        text = (self.folder / "stderr.txt").read_text(encoding="utf-8", errors="replace")
+        text = (self.folder / STDERR_NAME).read_text(encoding="utf-8", errors="replace")
         lines = text.strip().splitlines() or [f"the background process exited with code {self.process.returncode}"]
         return lines[-1].removeprefix("error: ")
 
@@ -131,16 +132,23 @@ class BackgroundOperator(OfStage, ModalOrWait, bpy.types.Operator):
             return {"CANCELLED"}
         folder = Path(tempfile.mkdtemp(prefix="rebar_synth_"))
         try:
-            command = self.command(context, folder / "progress.json")
+            command = self.command(context, folder / PROGRESS_NAME)
         except UserError as exc:
             shutil.rmtree(folder)
             return report_error(self, settings, str(exc))
         self.child = _RUNNING[self.stage] = Child.start(command, folder)
         settings.status = "starting"
         if self.wait:
-            self.child.process.wait()
+            self._wait()
             return self._end(context)
         return self.start_ticks(context, steps=100, every_s=0.5)
+
+    def _wait(self) -> None:
+        try:
+            self.child.process.wait()
+        except KeyboardInterrupt:  # Ctrl-C in a headless Blender: the child stops and cleans up too
+            self.child.interrupt()
+            self.child.process.wait()
 
     def modal(self, context, event):
         if event.type == "ESC":
@@ -154,15 +162,14 @@ class BackgroundOperator(OfStage, ModalOrWait, bpy.types.Operator):
 
     def cancel(self, context):  # Blender ends the modal run (a new file, quit): the child goes too
         self.child.interrupt()
-        self.stop_ticks(context)
+        super().cancel(context)
         self._forget()
 
     def _show_progress(self, context) -> None:
         settings = stage_settings(context, self.stage)
-        state = self.child.state()
         if self.child.interrupted:
             settings.status = "cancelling: waiting for the background process to clean up"
-        elif state is not None:
+        elif (state := self.child.state()) is not None:
             share, settings.status = self.progress(state)
             context.window_manager.progress_update(int(100 * share))
 

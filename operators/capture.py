@@ -107,9 +107,6 @@ class REBAR_OT_render_views(ModalOrWait, bpy.types.Operator):
         context.scene.rebar_synth.capture.status = f"rendered {self.rendered} of {len(self.cameras)}"
         return self._finish(context) if self.rendered == len(self.cameras) else {"RUNNING_MODAL"}
 
-    def cancel(self, context):  # Blender ends the modal run (a new file, quit)
-        self.stop_ticks(context)
-
     def _finish(self, context) -> set[str]:
         self.stop_ticks(context)
         write_cameras(context.scene, self.folder, self.cameras)

@@ -51,7 +51,7 @@ class REBAR_OT_generate_scene(StageOperator, stage="generate"):
     bl_label = "Generate Rebar Scene"
 
     def run(self, context, settings) -> str:
-        from ..scene import build  # geometry nodes and scipy: imported on use, not at register time
+        from ..scene import build  # scipy and cv2: imported on use, not at register time
 
         document = settings_to_spec(settings)
         window_manager = context.window_manager

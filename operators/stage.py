@@ -75,6 +75,9 @@ class ModalOrWait:
         window_manager.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
+    def cancel(self, context):  # Blender ends the modal run (a new file, quit)
+        self.stop_ticks(context)
+
     def stop_ticks(self, context) -> None:
         """Undo ``start_ticks``; nothing where it never ran (waiting) or already stopped."""
         if self.timer is not None:

@@ -63,6 +63,13 @@ def start_modal(bpy, idname: str):
     return operator
 
 
+def running(bpy, idname: str):
+    """``start_modal``, then wait until the child wrote its first progress."""
+    operator = start_modal(bpy, idname)
+    wait_for(operator.child.progress_file.is_file, 60, "progress file")
+    return operator
+
+
 def send(bpy, operator, event: Event) -> set[str]:
     with in_window(bpy):
         return operator.modal(bpy.context, event)
@@ -106,9 +113,8 @@ def test_esc_interrupts_the_dataset_and_the_next_tick_ends_it_cancelled(ui, tmp_
     bpy = ui
     from rebar_synth.operators import background
 
-    settings = dataset_settings(bpy, tmp_path / "dataset", count=3)
-    operator = start_modal(bpy, "rebar_synth.generate_dataset")
-    wait_for(operator.child.progress_file.is_file, 60, "progress file")
+    settings = dataset_settings(bpy, tmp_path / "dataset", count=1)
+    operator = running(bpy, "rebar_synth.generate_dataset")
     assert send(bpy, operator, ESC) == {"RUNNING_MODAL"}  # the child is cleaning up
     assert operator.child.interrupted and settings.status.startswith("cancelling")
     operator.child.process.wait(timeout=60)
@@ -135,13 +141,17 @@ def inspect_settings(bpy, design: Path, scan: Path, report: Path):
     return settings
 
 
-def test_inspect_shows_its_stage_then_colours_the_scan(ui, tmp_path, small_scan):
-    bpy = ui
+@pytest.fixture
+def own_design(ui, tmp_path, small_scan):
+    """The Inspect settings of the small scan against its own spec."""
+    return inspect_settings(ui, small_scan / "spec.json", small_scan, tmp_path / "report")
+
+
+def test_inspect_shows_its_stage_then_colours_the_scan(ui, own_design):
+    bpy, settings = ui, own_design
     from rebar_synth.scene.inspection_view import OBJECT_NAME
 
-    settings = inspect_settings(bpy, small_scan / "spec.json", small_scan, tmp_path / "report")
-    operator = start_modal(bpy, "rebar_synth.inspect_scan")
-    wait_for(operator.child.progress_file.is_file, 60, "progress file")
+    operator = running(bpy, "rebar_synth.inspect_scan")
     assert send(bpy, operator, TIMER) == {"RUNNING_MODAL"}
     assert re.fullmatch(r"[a-z ,]+ \(\d{1,3}%\)", settings.status), settings.status
     operator.child.process.wait(timeout=300)
@@ -150,13 +160,11 @@ def test_inspect_shows_its_stage_then_colours_the_scan(ui, tmp_path, small_scan)
     assert len(bpy.data.objects[OBJECT_NAME].data.vertices) > 1000
 
 
-def test_esc_cancels_the_inspection_and_the_panel_button_cancels_the_next(ui, tmp_path, small_scan):
-    bpy = ui
+def test_esc_cancels_the_inspection_and_the_panel_button_cancels_the_next(ui, tmp_path, own_design):
+    bpy, settings = ui, own_design
     from rebar_synth.operators import background
 
-    settings = inspect_settings(bpy, small_scan / "spec.json", small_scan, tmp_path / "report")
-    operator = start_modal(bpy, "rebar_synth.inspect_scan")
-    wait_for(operator.child.progress_file.is_file, 60, "progress file")
+    operator = running(bpy, "rebar_synth.inspect_scan")
     assert send(bpy, operator, ESC) == {"RUNNING_MODAL"}
     operator.child.process.wait(timeout=60)
     assert send(bpy, operator, TIMER) == {"CANCELLED"}
@@ -181,9 +189,8 @@ def test_a_failing_inspection_reports_the_cli_error(ui, tmp_path, small_scan):
     assert settings.status == f"Error: spec: no such file '{tmp_path / 'missing.json'}'"
 
 
-def test_a_second_run_of_a_stage_is_refused_while_the_first_goes(ui, tmp_path, small_scan):
+def test_a_second_run_of_a_stage_is_refused_while_the_first_goes(ui, own_design):
     bpy = ui
-    inspect_settings(bpy, small_scan / "spec.json", small_scan, tmp_path / "report")
     operator = start_modal(bpy, "rebar_synth.inspect_scan")
     with in_window(bpy), pytest.raises(RuntimeError, match="Inspect Scan: already running"):
         bpy.ops.rebar_synth.inspect_scan(wait=False)
