@@ -34,7 +34,7 @@ def test_noiseless_points_back_project_onto_the_true_surface():
     assert len(got.points) == 320 * 240
     assert np.abs(got.points[:, 2]).max() < 1e-7  # the plane z = 0 seen from 0.7 m (float32 depth)
     uv, z = cam.project(got.points, POSE, K)
-    assert np.allclose(uv, got.pixels + 0.5, atol=1e-5) and np.allclose(z, 0.7)
+    assert np.allclose(uv, got.pixels + 0.5, atol=1e-9) and np.allclose(z, 0.7)  # measured 3e-14 px off
 
 
 def test_grazing_views_drop_out_between_the_two_angles():

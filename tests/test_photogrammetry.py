@@ -3,17 +3,21 @@ pycolmap's fusion, on a small textured scene; failure as a result; the CUDA choi
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
+import pycolmap
 import pytest
 
 from conftest import run_cli
-from rebar_synth.recon import align, dense
 from rebar_synth.formats import ply
-from rebar_synth.truth.ground_truth import BarDistance
+from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
+from rebar_synth.recon import align, dense
+from rebar_synth.truth.ground_truth import BarDistance, sample_surface
 
 SMALL = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
          "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--mode", "sfm-mvs", "--views", "12",
@@ -37,48 +41,49 @@ def metrics(sfm_sample) -> dict:
     return json.loads((sfm_sample / "metrics.json").read_text())
 
 
-def test_sfm_registers_the_small_scene_and_its_cameras_align_within_2_mm(metrics):
+def test_sfm_registers_the_small_scene_and_its_cameras_align_within_1_mm(metrics):
     sfm = metrics["photogrammetry"]["sfm"]
-    assert sfm["registration_ratio"] >= 0.9, sfm
+    assert sfm["registered"] >= 11, sfm  # measured 12 of 12; one view may drop elsewhere
     assert sfm["matcher"] == "sequential"  # a walk: neighbours in time are neighbours in space
-    assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 2.0, metrics["photogrammetry"]["alignment"]
+    # measured 0.55 and 0.58 mm (two runs); 1 mm is what a usable run needs
+    assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 1.0, metrics["photogrammetry"]["alignment"]
 
 
 def test_dense_points_lie_on_the_true_surfaces(sfm_sample, metrics):
     quality = metrics["quality"]
-    assert quality["precision"] >= 0.8, quality  # share of points within 2 mm of a true surface
-    assert quality["completeness"] > 0.1, quality  # at 320x240 a pixel is 2-4 mm: see BENCHMARKS.md for 640x480
+    # Shares of points within 2 mm of a true surface (precision) and of the true surface within 2 mm of a
+    # point (completeness); at 320x240 a pixel is 2-4 mm.  Measured 0.93 and 0.71 (0.70 with the tag's
+    # poses; the sweep's 12-24 views measure 0.73-0.80).
+    assert quality["precision"] == pytest.approx(0.93, abs=0.03), quality
+    assert quality["completeness"] == pytest.approx(0.71, abs=0.06), quality
     spec = json.loads((sfm_sample / "spec.json").read_text())
     points = ply.read(sfm_sample / "points.ply")
-    xyz = np.stack([points["x"], points["y"], points["z"]], axis=1).astype(float)
-    _, to_bars = BarDistance(bar_models(spec)).query(xyz, exact_within=0.05)
+    _, to_bars = BarDistance(bar_models(spec)).query(ply.xyz_of(points), exact_within=0.05)
     on_bars = points["instance"] > 0
-    assert on_bars.sum() > 500  # the bars themselves were reconstructed, not only the ground
+    assert on_bars.sum() > 3000  # the bars themselves were reconstructed, not only the ground (measured 3,509)
     # A D10 bar is 4 px wide here and its matching windows hold the ground 50 mm below: bar points
-    # are the weak part at 320x240 (BENCHMARKS.md has them at 640x480).
+    # are the weak part at 320x240 (BENCHMARKS.md has them at 640x480).  Measured 2.5 mm.
     assert np.median(to_bars[on_bars]) < 3e-3
 
 
 def test_labels_on_the_dense_cloud_agree_with_the_papers_nearest_neighbour_labels(metrics):
-    assert metrics["label_agreement_nearest_neighbour"] >= 0.98
-    assert metrics["labels"]["rebar_points"] > 0
+    assert metrics["label_agreement_nearest_neighbour"] >= 0.999  # measured 0.9998
+    assert metrics["labels"]["rebar_points"] == pytest.approx(3500, rel=0.15)  # measured 3,509
 
 
-def test_apriltag_calibration_recovers_the_true_scale_within_1_percent(metrics):
+def test_apriltag_calibration_recovers_the_true_scale_within_a_quarter_percent(metrics):
     tag = metrics["photogrammetry"]["apriltag"]
-    assert tag["views"] >= 2
-    assert abs(tag["scale_error"]) <= 0.01, tag
+    assert tag["views"] >= 8  # measured 9 of the 12 views
+    assert abs(tag["scale_error"]) <= 0.0025, tag  # measured -0.125 %
 
 
 def test_the_sample_keeps_the_aligned_sparse_model_and_per_stage_times(sfm_sample, metrics):
-    import pycolmap
-
     model = pycolmap.Reconstruction(sfm_sample / "sparse")
     assert model.num_reg_images() == metrics["photogrammetry"]["sfm"]["registered"]
     true = {f["image"].split("/")[-1]: np.array(f["camera_to_world_opencv"])[:3, 3]
             for f in json.loads((sfm_sample / "cameras.json").read_text())["frames"]}
     errors = [np.linalg.norm(c - true[name]) for name, c in align.camera_centres(model).items()]
-    assert np.sqrt(np.mean(np.square(errors))) <= 2e-3  # the stored model is already in the true frame
+    assert np.sqrt(np.mean(np.square(errors))) <= 1e-3  # already in the true frame: measured 0.55 mm
     assert {"features", "matching", "mapping", "alignment", "dense", "fusion"} <= set(
         metrics["photogrammetry"]["seconds"])
     assert not (sfm_sample / ".photogrammetry").exists()
@@ -90,9 +95,10 @@ def test_pose_source_apriltag_places_the_model_without_the_true_cameras(tmp_path
                      timeout=900)
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
-    assert abs(metrics["photogrammetry"]["apriltag"]["scale_error"]) <= 0.01
-    assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 10.0  # measured, not used
-    assert metrics["quality"]["precision"] >= 0.5
+    # measured -0.123 %; a camera error of 1.06 mm (measured, not used to place the model); precision 0.93
+    assert abs(metrics["photogrammetry"]["apriltag"]["scale_error"]) <= 0.0025
+    assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 2.5
+    assert metrics["quality"]["precision"] == pytest.approx(0.93, abs=0.03), metrics["quality"]
 
 
 def test_pose_source_known_triangulates_with_the_exact_poses(tmp_path):
@@ -101,8 +107,10 @@ def test_pose_source_known_triangulates_with_the_exact_poses(tmp_path):
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["photogrammetry"]["sfm"]["mapper"] == "known poses"
-    assert metrics["photogrammetry"]["sfm"]["sparse_points"] > 500
-    assert metrics["quality"]["precision"] >= 0.8, metrics["quality"]
+    # measured 3,191 sparse points, precision 0.96, completeness 0.78
+    assert metrics["photogrammetry"]["sfm"]["sparse_points"] > 2700
+    assert metrics["quality"]["precision"] == pytest.approx(0.96, abs=0.03), metrics["quality"]
+    assert metrics["quality"]["completeness"] == pytest.approx(0.78, abs=0.06), metrics["quality"]
 
 
 def test_a_capture_sfm_cannot_register_fails_with_its_reason_and_no_labelled_file(tmp_path):
@@ -116,8 +124,6 @@ def test_a_capture_sfm_cannot_register_fails_with_its_reason_and_no_labelled_fil
 
 
 def test_the_cuda_dense_backend_is_chosen_where_pycolmap_has_cuda():
-    import pycolmap
-
     if not pycolmap.has_cuda:
         assert dense.choose_backend() == "cpu"
         pytest.skip("this pycolmap is built without CUDA (the pycolmap-cuda12 package has it): "
@@ -126,9 +132,6 @@ def test_the_cuda_dense_backend_is_chosen_where_pycolmap_has_cuda():
 
 
 def test_icp_recovers_a_small_rigid_offset_of_the_true_surface():
-    from rebar_synth.model import layouts
-    from rebar_synth.truth.ground_truth import sample_surface
-
     bars = bar_models(layouts.make_spec("slab", seed=2))
     surface = sample_surface(bars, density_per_m2=2e5, rng=np.random.default_rng(0)).points
     angle = np.radians(0.1)
@@ -136,8 +139,10 @@ def test_icp_recovers_a_small_rigid_offset_of_the_true_surface():
     moved = surface[::3] @ rotation.T + np.array([0.0015, -0.001, 0.0008])
     rigid, report = align.icp_refine(moved, surface, max_distance_m=0.005)
     back = align.transform_points(rigid, moved)
-    assert np.median(np.linalg.norm(back - surface[::3], axis=1)) < 2e-4
-    assert report["mean_shift_mm"] > 1.0
+    # measured: back onto the surface to 4e-16 m; the points moved 2.16 mm on average, turned 0.1 deg
+    assert np.median(np.linalg.norm(back - surface[::3], axis=1)) < 1e-6
+    assert report["mean_shift_mm"] == pytest.approx(2.16, abs=0.05)
+    assert report["rotation_deg"] == pytest.approx(0.1, abs=0.005)
 
 
 
@@ -153,8 +158,6 @@ def test_a_dataset_records_a_failed_reconstruction_and_goes_on(tmp_path):
 
 
 def test_sweep_writes_a_row_per_run_and_a_chart_and_reuses_finished_runs(tmp_path):
-    import csv
-
     args = ["sweep", "--factor", "views", "--values", "2,3", "--seeds", "1", *BARE[:-4], "--resolution", "160x120",
             "--out", str(tmp_path)]
     first = run_cli(*args, timeout=600)
@@ -163,8 +166,6 @@ def test_sweep_writes_a_row_per_run_and_a_chart_and_reuses_finished_runs(tmp_pat
         rows = list(csv.DictReader(f))
     assert [(r["value"], r["status"]) for r in rows] == [("2", "failed"), ("3", "failed")]
     assert all(r["reason"] for r in rows)
-    import cv2
-
     chart = cv2.imread(str(tmp_path / "sweep_views.png"))
     assert chart is not None and chart.shape[0] > 100 and chart.std() > 10  # a drawn chart, not a blank
     stamp = (tmp_path / "runs" / "views-2" / "000000" / "metrics.json").stat().st_mtime_ns
