@@ -26,7 +26,7 @@ class VIEW3D_PT_rebar_synth_dataset(RebarPanel, stage="dataset"):
     def draw_settings(self, layout, settings):
         layout.prop(settings, "mode")
         poses = layout.row()
-        poses.enabled = settings.mode == "sfm-mvs"  # the other modes take the exact poses
+        poses.enabled = settings.mode == "sfm-mvs"  # only photogrammetry estimates the poses
         poses.prop(settings, "pose_source")
         draw_props(layout, settings, ("count", "workers", "out_dir"))
         layout.label(text="Uses the layout and seed of Generate and the camera settings of Capture")

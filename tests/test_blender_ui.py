@@ -360,3 +360,18 @@ def test_the_panels_are_the_registered_ones_each_on_its_own_stage(ui):
     for panel in panels.PANELS:
         assert bpy.types.Panel.bl_rna_get_subclass_py(panel.__name__) is panel
         assert panel.stage == PANEL_STATES[panel.__name__][0]
+
+
+def test_the_recording_layout_rejects_what_blender_would(ui):
+    bpy = ui
+    layout, settings = RecordingLayout(bpy, Drawn()), bpy.context.scene.rebar_synth.capture
+    with pytest.raises(AssertionError, match="has no property 'no_such_setting'"):
+        layout.prop(settings, "no_such_setting")
+    with pytest.raises(KeyError):
+        layout.operator("rebar_synth.no_such_operator")
+    with pytest.raises(AssertionError, match="NO_SUCH_ICON"):
+        layout.operator("rebar_synth.render_views", icon="NO_SUCH_ICON")
+    with pytest.raises(AssertionError, match="has no property 'nope'"):
+        layout.operator("rebar_synth.cancel_job").nope = 1
+    with pytest.raises(AssertionError, match="UILayout has no attribute 'use_split'"):
+        layout.use_split = True
