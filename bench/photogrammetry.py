@@ -7,17 +7,21 @@ accuracy, completeness and the tag's scale error, against the targets and the pa
 
 sweep: the small scene of the tests (4 x 4 bars, a 12-view walk at 320 x 240) swept over view
 count and ground texture, two seeds per value; the CSVs and charts land in ``benchmarks/``.
+A run succeeds when its output is usable (truth/usability.py), not when SfM merely registered.
 """
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
 from tqdm import tqdm
+
+from ..pipeline.runner import run_sample
+from ..pipeline.sweep import run_sweep, summary
+from ..recon.photogrammetry import MAX_CAMERA_RMSE_MM, MIN_DENSE_POINTS, PhotogrammetryOptions
+from ..truth import usability
+from ..truth.usability import usable_of
 
 SFM_BASE = ["--layout", "slab", "--param", "bars_x=10", "--param", "bars_y=10", "--seed", "0", "--mode", "sfm-mvs",
             "--views", "48", "--resolution", "640x480", "--apriltag-mm", "80"]
@@ -28,21 +32,23 @@ SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "
 SWEEPS = [("views", "4,8,12,24"), ("ground", "none,soil,concrete")]
 SWEEP_SEEDS = 2
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
-
-
-def _package() -> str:
-    return __package__.rsplit(".", 1)[0]
+SAMPLE_MINUTES_TARGET = 10.0
+ACCURACY_TARGET_MM = 1.0
+COMPLETENESS_TARGET = 0.7
+TAG_SCALE_TARGET = 0.0025  # the inspection paper's 0.25 % on a column
+USABLE_RULE = (f"a usable output: a cloud covering at least {usability.MIN_BAR_COMPLETENESS * 100:g} % of the "
+               f"visible bar surface, cameras under {usability.MAX_CAMERA_RMSE_MM:g} mm RMS from the truth and every "
+               "bar the cameras see in the cloud (truth/usability.py)")
 
 
 def run_sfm_suite() -> list[dict]:
     runs = []
     for name, extra in tqdm(SFM_CONFIGS, desc="bench sfm-mvs", unit="sample", disable=None):
         with tempfile.TemporaryDirectory() as tmp:
-            done = subprocess.run([sys.executable, "-m", _package(), "sample", *SFM_BASE, *extra, "--out", f"{tmp}/s"],
-                                  capture_output=True, text=True)
-            if done.returncode not in (0, 3):
-                raise RuntimeError(f"bench sample failed: {done.stderr.strip().splitlines()[-1:]}")
-            runs.append({"name": name, "metrics": json.loads(Path(f"{tmp}/s/metrics.json").read_text())})
+            metrics = run_sample([*SFM_BASE, *extra], Path(tmp) / "s")
+        if isinstance(metrics, str):
+            raise RuntimeError(f"bench sample sfm-mvs {name} failed: {metrics}")
+        runs.append({"name": name, "metrics": metrics})
     return runs
 
 
@@ -50,78 +56,141 @@ def _cell(value, fmt="{:.2f}") -> str:
     return "-" if value is None else fmt.format(value)
 
 
-def sfm_report(runs: list[dict]) -> str:
-    head = ("| pose source | status | render s | data pass s | " + " | ".join(f"{s} s" for s in STAGES)
-            + " | labels s | total s | peak RSS MB | registered | camera RMSE mm | points | accuracy median / p95 mm "
-            "| completeness (bars) | F-score | AprilTag scale error |")
-    lines = ["", "## Photogrammetry (sfm-mvs): seconds, memory and accuracy per stage", "",
-             f"`sample {' '.join(SFM_BASE)}` (+ `--pose-source known` for the second row), CPU: SIFT, exhaustive "
-             "matching and incremental mapping in pycolmap, the CPU plane-sweep depth maps (core/dense_cpu.py), "
-             "pycolmap's stereo fusion. Accuracy is the distance of the fused points to the true surfaces "
-             "(bars or ground); completeness the share of the visible true surface inside the sample's crop "
-             "(the bars and 0.25 m around them) with a point within 2 mm.", "",
-             head, "|" + "---|" * (head.count("|") - 1)]
-    for run in runs:
-        m = run["metrics"]
-        photo = m.get("photogrammetry", {})
-        seconds = photo.get("seconds", {})
-        quality = m.get("quality") or {}
-        render = m.get("render_seconds") or {}
-        peak = max(v["peak_rss_mb"] for v in m["stages"].values())
-        tag = photo.get("apriltag", {})
-        tag_text = _cell(tag.get("scale_error"), "{:+.3%}") if "scale_error" in tag else tag.get("error", "-")
-        sfm = photo.get("sfm", {})
-        lines.append(
-            f"| {run['name']} | {m['status']} | {_cell(render.get('beauty'), '{:.0f}')} | "
+def _yes(ok: bool) -> str:
+    return "yes" if ok else "no"
+
+
+def _tag_text(tag: dict) -> str:
+    return _cell(tag.get("scale_error"), "{:+.3%}") if "scale_error" in tag else tag.get("error", "-")
+
+
+def _method(runs: list[dict]) -> str:
+    """How the rows were reconstructed, read from their own metrics."""
+    photo = runs[0]["metrics"].get("photogrammetry", {})
+    sfm, dense = photo.get("sfm", {}), photo.get("dense", {})
+    backend = {"cpu": "the CPU plane-sweep depth maps (recon/dense_cpu.py)",
+               "cuda": "pycolmap's CUDA PatchMatch depth maps"}.get(dense.get("backend"), "dense stereo")
+    return (f"SIFT features, {sfm.get('matcher', '?')} matching and {sfm.get('mapper', '?')} mapping in pycolmap "
+            f"({sfm.get('device', '?')}), {backend}, pycolmap's stereo fusion")
+
+
+def _run_row(run: dict) -> str:
+    m = run["metrics"]
+    photo = m.get("photogrammetry", {})
+    seconds, quality, render = photo.get("seconds", {}), m.get("quality") or {}, m.get("render_seconds") or {}
+    sfm = photo.get("sfm", {})
+    return (f"| {run['name']} | {m['status']} | {_cell(render.get('beauty'), '{:.0f}')} | "
             f"{_cell(render.get('data_pass'), '{:.0f}')} | "
             + " | ".join(_cell(seconds.get(s), "{:.1f}") for s in STAGES)
             + f" | {_cell(m['stages'].get('labels', {}).get('seconds'), '{:.1f}')} | {m['total_seconds']:.0f} | "
-              f"{peak:.0f} | {sfm.get('registered', '-')}/{sfm.get('images', '-')} | "
+              f"{max(v['peak_rss_mb'] for v in m['stages'].values()):.0f} | "
+              f"{sfm.get('registered', '-')}/{sfm.get('images', '-')} | "
               f"{_cell(photo.get('alignment', {}).get('camera_rmse_mm'))} | {m.get('points', 0):,} | "
               f"{_cell(quality.get('accuracy_median_mm'))} / {_cell(quality.get('accuracy_p95_mm'))} | "
               f"{_cell(quality.get('completeness'), '{:.1%}')} ({_cell(quality.get('completeness_bars'), '{:.1%}')}) | "
-              f"{_cell(quality.get('f_score'))} | {tag_text} |")
-    main = runs[0]["metrics"]
-    quality = main.get("quality") or {}
-    tag = main.get("photogrammetry", {}).get("apriltag", {})
-    met = (lambda ok: "yes" if ok else "no")
-    lines += ["", "| target (2 cores) | measured | met |", "|---|---|---|",
-              f"| a whole sfm-mvs sample under 10 minutes | {main['total_seconds'] / 60:.1f} min | "
-              f"{met(main['total_seconds'] < 600)} |",
-              f"| median accuracy <= 1 mm | {_cell(quality.get('accuracy_median_mm'))} mm | "
-              f"{met((quality.get('accuracy_median_mm') or 99) <= 1.0)} |",
-              f"| completeness >= 70 % at 2 mm | {_cell(quality.get('completeness'), '{:.1%}')} | "
-              f"{met((quality.get('completeness') or 0) >= 0.7)} |",
-              f"| AprilTag scale error <= 0.25 % (inspection paper: 0.25 % on a column) | "
-              f"{_cell(tag.get('scale_error'), '{:+.3%}') if 'scale_error' in tag else tag.get('error', '-')} | "
-              f"{met(abs(tag.get('scale_error', 1.0)) <= 0.0025)} |",
-              "", "Beside the papers: the synthetic-data paper reconstructs 48-79 phone views at 4032 x 3024 "
+              f"{_cell(quality.get('f_score'))} | {_tag_text(photo.get('apriltag', {}))} | "
+              f"{_yes(usable_of(m)['ok'])} |")
+
+
+def _targets(run: dict) -> list[str]:
+    """The targets, judged on one run's own numbers."""
+    m, name = run["metrics"], run["name"]
+    quality = m.get("quality") or {}
+    tag = m.get("photogrammetry", {}).get("apriltag", {})
+    usable = usable_of(m)
+    accuracy, completeness = quality.get("accuracy_median_mm"), quality.get("completeness")
+    lines = [f"| {name}: a whole sfm-mvs sample under {SAMPLE_MINUTES_TARGET:g} minutes | "
+             f"{m['total_seconds'] / 60:.1f} min | {_yes(m['total_seconds'] < SAMPLE_MINUTES_TARGET * 60)} |",
+             f"| {name}: median accuracy <= {ACCURACY_TARGET_MM:g} mm | {_cell(accuracy)} mm | "
+             f"{_yes(accuracy is not None and accuracy <= ACCURACY_TARGET_MM)} |",
+             f"| {name}: completeness >= {COMPLETENESS_TARGET * 100:g} % at 2 mm | {_cell(completeness, '{:.1%}')} | "
+             f"{_yes(completeness is not None and completeness >= COMPLETENESS_TARGET)} |",
+             f"| {name}: usable output | {'; '.join(usable['failures']) or 'every check passed'} | "
+             f"{_yes(usable['ok'])} |"]
+    if tag:
+        lines.append(f"| {name}: AprilTag scale error <= {TAG_SCALE_TARGET * 100:g} % (inspection paper: 0.25 % on a "
+                     f"column) | {_tag_text(tag)} | {_yes(abs(tag.get('scale_error', 1.0)) <= TAG_SCALE_TARGET)} |")
+    return lines
+
+
+def sfm_report(runs: list[dict]) -> str:
+    head = ("| pose source | status | render s | data pass s | " + " | ".join(f"{s} s" for s in STAGES)
+            + " | labels s | total s | peak RSS MB | registered | camera RMSE mm | points | accuracy median / p95 mm "
+            "| completeness (bars) | F-score | AprilTag scale error | usable |")
+    lines = ["", "## Photogrammetry (sfm-mvs): seconds, memory and accuracy per stage", "",
+             f"`sample {' '.join(SFM_BASE)}` (+ `--pose-source known` for the second row): {_method(runs)}. "
+             "Accuracy is the distance of the fused points to the true surfaces "
+             "(bars or ground); completeness the share of the visible true surface inside the sample's crop "
+             "(the bars and 0.25 m around them) with a point within 2 mm; bars: of the visible bar surface. "
+             f"Usable: {USABLE_RULE}.", "",
+             head, "|" + "---|" * (head.count("|") - 1)]
+    lines += [_run_row(run) for run in runs]
+    lines += ["", "| target (2 cores) | measured | met |", "|---|---|---|"]
+    for run in runs:
+        lines += _targets(run)
+    lines += ["", "Beside the papers: the synthetic-data paper reconstructs 48-79 phone views at 4032 x 3024 "
               "with COLMAP (SfM + MVS, GPU); the inspection paper registered 100 % of 273 and 205 images "
               "around a column and calibrated the scale with one AprilTag to 0.25 %.", ""]
     return "\n".join(lines)
 
 
-def run_sweep_suite(folder: Path) -> str:
-    from ..pipeline.sweep import run_sweep, summary
+def _extremes(table: list[dict], key: str) -> tuple[dict, dict] | None:
+    """The lines with the lowest and the highest ``key`` (None when under two values have it)."""
+    have = [t for t in table if t.get(key) is not None]
+    if len(have) < 2:
+        return None
+    return min(have, key=lambda t: t[key]), max(have, key=lambda t: t[key])
 
-    lines = ["", "## Stability: where sfm-mvs fails (small scene, two seeds per value)", "",
-             f"`sweep --factor F {' '.join(SWEEP_SCENE)} --seeds {SWEEP_SEEDS} --out benchmarks/` "
-             "(the tests' scene). A run fails when SfM registers under half the images, the aligned cameras are "
-             "over 20 mm RMS from the truth, or fusion keeps under 1000 points; the sample then has "
-             "status `failed`, its reason, and no points.", ""]
+
+def sweep_finding(table: list[dict]) -> str:
+    """What one factor's summary lines (pipeline/sweep.py ``summary``) show, in their own numbers."""
+    sentences = []
+    unusable = [t for t in table if t["success_rate"] < 1]
+    if not unusable:
+        sentences.append(f"every run was usable, at every value ({', '.join(t['value'] for t in table)})")
+    for t in unusable:
+        usable_runs = round(t["success_rate"] * t["runs"])
+        sentences.append(f"at {t['value']}, {usable_runs} of {t['runs']} runs usable, {t['reconstructed']} "
+                         f"reconstructed ({'; '.join(t['reasons']) or 'no reason recorded'})")
+    none_made = [t["value"] for t in table if t["reconstructed"] == 0]
+    if none_made:
+        sentences.append(f"at {', '.join(none_made)} no run made a cloud: the sample holds the capture and the "
+                         "reason, no points, and `sample` exits 3")
+    for key, what, fmt in (("accuracy_median_mm", "median accuracy", "{:.2f} mm"),
+                           ("completeness_bars", "bar completeness", "{:.1%}")):
+        ends = _extremes(table, key)
+        if ends:
+            low, high = ends
+            sentences.append(f"{what} of the reconstructed runs ranges from {fmt.format(low[key])} ({low['value']}) "
+                             f"to {fmt.format(high[key])} ({high['value']})")
+    return "; ".join(sentences)
+
+
+def sweep_table(factor: str, table: list[dict]) -> list[str]:
+    lines = [f"### {factor}", "", f"![{factor}](benchmarks/sweep_{factor}.png)", "",
+             "| value | usable | reconstructed | median accuracy mm | completeness | bar completeness | "
+             "camera RMSE mm | why not usable |", "|---|---|---|---|---|---|---|---|"]
+    for line in table:
+        lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
+                     f"{line['reconstructed']} of {line['runs']} | {_cell(line['accuracy_median_mm'])} | "
+                     f"{_cell(line['completeness'], '{:.1%}')} | {_cell(line['completeness_bars'], '{:.1%}')} | "
+                     f"{_cell(line['camera_rmse_mm'])} | {'; '.join(line['reasons']) or '-'} |")
+    return lines + ["", f"Finding: {sweep_finding(table)}.", ""]
+
+
+def sweep_intro() -> list[str]:
+    options = PhotogrammetryOptions()
+    return ["", f"## Stability: where sfm-mvs fails (small scene, {SWEEP_SEEDS} seeds per value)", "",
+            f"`sweep --factor F {' '.join(SWEEP_SCENE)} --seeds {SWEEP_SEEDS} --out benchmarks/` "
+            f"(the tests' scene). A reconstruction fails when SfM registers under {options.min_registered:.0%} of "
+            f"the images, the aligned cameras are over {MAX_CAMERA_RMSE_MM:g} mm RMS from the truth, or fusion "
+            f"keeps under {MIN_DENSE_POINTS} points; the sample then has status `failed`, its reason, and no "
+            f"points. A run succeeds only with {USABLE_RULE}; means are over the runs that reconstructed.", ""]
+
+
+def run_sweep_suite(folder: Path) -> str:
+    lines = sweep_intro()
     for factor, values in SWEEPS:
         rows = run_sweep(folder, factor, values.split(","), SWEEP_SEEDS, 0, SWEEP_SCENE)
-        lines += [f"### {factor}", "", f"![{factor}](benchmarks/sweep_{factor}.png)", "",
-                  "| value | success | median accuracy mm | completeness | camera RMSE mm | failures |",
-                  "|---|---|---|---|---|---|"]
-        table = summary(values.split(","), rows)
-        for line in table:
-            lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
-                         f"{_cell(line['accuracy_median_mm'])} | {_cell(line['completeness'], '{:.1%}')} | "
-                         f"{_cell(line['camera_rmse_mm'])} | {'; '.join(line['reasons']) or '-'} |")
-        failing = [line["value"] for line in table if line["success_rate"] < 1]
-        finding = (f"runs failed at {', '.join(failing)}; there the sample holds the capture and the reason, "
-                   "no points, and `sample` exits 3" if failing else
-                   f"every run succeeded, down to {table[0]['value']}; accuracy is the price of the low values")
-        lines += ["", f"Finding: {finding}.", ""]
+        lines += sweep_table(factor, summary(values.split(","), rows))
     return "\n".join(lines)

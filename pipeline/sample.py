@@ -22,24 +22,28 @@ import sys
 import tempfile
 import time
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import scipy
 
 from ..capture import cameras as cam, camera_files, render_presets
-from ..formats import coco, ply
-from ..model import defects
-from ..truth import labels as labels_mod
 from ..capture.depth_model import DepthErrorModel, merge, view_points
 from ..common.errors import ReconstructionFailed, UserError
 from ..common.memory import peak_rss_mb
-from ..truth.ground_truth import BarDistance, rib_tolerance, sample_surface
-from ..formats.staged import staged_folder
 from ..common.rng import stream
+from ..formats import coco, ply
+from ..formats.staged import staged_folder
+from ..model import defects
 from ..model.spec import DEFAULT_GSD_MM, bar_models, dumps
+from ..recon import photogrammetry
 from ..recon.photogrammetry import PhotogrammetryOptions
+from ..truth import labels as labels_mod, quality, usability
+from ..truth.ground_truth import BarDistance, rib_tolerance, sample_surface
+from ..truth.labels import Labels, role_index_to_class
 
 EXTENSION_DIR = Path(__file__).resolve().parent.parent
 MODES = ("mesh", "depth", "sfm-mvs")
@@ -158,7 +162,7 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
     wanted = options.apriltag_mm or (DEFAULT_APRILTAG_MM if options.photogrammetry.pose_source == "apriltag" else None)
     if wanted is None or any(m["type"] == "apriltag" for m in spec["markers"]):
         return
-    from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
+    from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m  # deferred: it loads cv2 and scipy.optimize
 
     size = wanted / 1000
     low, high = cam.bar_bounds(bar_models(spec))
@@ -206,11 +210,17 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
         nn = stages.run("labels_nearest_neighbour", _nearest_neighbour_labels, points, n_true, truth,
                         options.label_threshold_m, baked)
         stages.run("write_points", _write_point_files, stage_dir, truth, points, colors, baked)
+        cloud_quality, visible_bar = None, None
+        if options.mode != "mesh":  # mesh mode's cloud is the true surface itself: complete by construction
+            cloud_quality, visible_bar = stages.run("quality", _quality, spec, options, points, baked, rendered,
+                                                    intrinsics, poses, distance,
+                                                    _crop_box(bars, options.crop_margin_m))
         metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
         if options.mode == "sfm-mvs":
             metrics["photogrammetry"] = capture.details
-            metrics["quality"] = stages.run("quality", _quality, spec, points, rendered, intrinsics, poses,
-                                            distance, _crop_box(bars, options.crop_margin_m))
+        if cloud_quality is not None:
+            metrics["quality"] = cloud_quality
+        metrics["usable"] = _usable(spec, options, cloud_quality, visible_bar, capture.details, baked.instance)
         (stage_dir / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n", encoding="utf-8")
     return metrics
 
@@ -236,8 +246,6 @@ def _crop(points, colors, n_true, bars, margin):
 
 def _labels(points, n_true, truth, distance, threshold, ground_z):
     """Analytic labels; the first ``n_true`` points are samples of the true surfaces, labelled as drawn."""
-    from ..truth.labels import Labels, role_index_to_class
-
     rest = labels_mod.bake(points[n_true:], distance, threshold, ground_z)
     return Labels(np.concatenate([truth.bar_id[:n_true], rest.instance]),
                   np.concatenate([role_index_to_class(truth.role[:n_true]), rest.semantic]),
@@ -256,14 +264,14 @@ def _nearest_neighbour_labels(points, n_true, truth, threshold, baked):
 
 
 def _render(spec, options, intrinsics, poses, stage_dir, progress):
-    from ..scene.quiet import blender_log_hidden
+    from ..scene.quiet import blender_log_hidden  # deferred: scene/ is the bpy side, loaded only to render
 
     with blender_log_hidden():
         return _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress)
 
 
 def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress):
-    from ..scene import interrupts
+    from ..scene import interrupts  # deferred with bpy below: scene/ is the bpy side
 
     with interrupts.deferred():  # importing bpy registers add-ons, which swallow Ctrl-C
         import bpy
@@ -292,9 +300,7 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
 
 
 def _write_masks(spec, data, stage_dir, names, intrinsics):
-    from concurrent.futures import ThreadPoolExecutor
-
-    import cv2
+    import cv2  # deferred: OpenCV costs CLI start-up, and mesh samples write no masks
 
     role_of = {bar["id"]: bar["role"] for bar in spec["bars"]}
     (stage_dir / "masks").mkdir()
@@ -342,8 +348,6 @@ def _mesh_points(spec, options, bars, intrinsics, poses, rendered, truth, captur
 def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
     """What the cameras see, degraded view by view (each with its own random stream, the views
     side by side on every core), merged on a GSD-sized voxel grid."""
-    from concurrent.futures import ThreadPoolExecutor
-
     low, high = _crop_box(bars, options.crop_margin_m)
 
     def one_view(k):  # cropped as the merged cloud will be, so nothing is merged only to be dropped
@@ -374,7 +378,7 @@ def _colors_at(images, k, pixels, spec, instance):
     """The rendered colour of each pixel; without renders, the bar's base colour (ground grey)."""
     if not images:
         return _bar_palette(spec)[instance[pixels[:, 1], pixels[:, 0]]]
-    import cv2
+    import cv2  # deferred: OpenCV costs CLI start-up, and only rendered colours need it
 
     image = cv2.imread(str(images[k]), cv2.IMREAD_COLOR)[..., ::-1]
     return image[pixels[:, 1], pixels[:, 0]]
@@ -382,8 +386,6 @@ def _colors_at(images, k, pixels, spec, instance):
 
 def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
     """SfM + MVS on the renders, in the true frame (see photogrammetry.py); per-stage times join the sample's."""
-    from ..recon import photogrammetry
-
     markers = [m for m in spec.get("markers", []) if m.get("type") == "apriltag"]
     result = photogrammetry.reconstruct(
         capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics, poses,
@@ -397,18 +399,33 @@ def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, tru
 RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points, "sfm-mvs": _photogrammetry_points}
 
 
-def _quality(spec, points, rendered, intrinsics, poses, distance, box):
-    from ..truth import quality
-
-    visible, on_bar = quality.visible_surface([view.depth for view in rendered["data"]],
-                                              [view.instance for view in rendered["data"]], intrinsics, poses, box)
+def _quality(spec, options, points, baked, rendered, intrinsics, poses, distance, box):
+    """The cloud's quality against what the cameras saw, and the bar id of each visible point.
+    sfm-mvs measures all of it; depth, whose errors its model sets, only the bar completeness the
+    usable judgement needs (the full measure would double the mode's seconds)."""
+    depths, instances = [view.depth for view in rendered["data"]], [view.instance for view in rendered["data"]]
+    if options.mode != "sfm-mvs":
+        visible, visible_bar = quality.visible_surface(depths, instances, intrinsics, poses, box, bars_only=True)
+        bars_covered = quality.bar_completeness(points, baked.distance, visible, visible_bar)
+        return {"tolerance_mm": quality.TOLERANCE_M * 1000, "completeness_bars": bars_covered}, visible_bar
+    visible, visible_bar = quality.visible_surface(depths, instances, intrinsics, poses, box)
     ground_z = 0.0 if spec["ground"]["type"] != "none" else None
-    return quality.quality(points, visible, on_bar, distance, ground_z)
+    return quality.quality(points, visible, visible_bar, distance, ground_z), visible_bar
+
+
+def _usable(spec, options, cloud_quality, visible_bar, photogrammetry_details, cloud_instance) -> dict:
+    """The usable-output judgement (truth/usability.py).  ``mesh`` samples every bar's true surface:
+    all bars are seen and its bar completeness is 1 by construction."""
+    if cloud_quality is None:
+        seen, completeness_bars = sorted(bar["id"] for bar in spec["bars"]), 1.0
+    else:
+        seen, completeness_bars = usability.seen_bars(visible_bar), cloud_quality["completeness_bars"]
+    exact_poses = options.mode != "sfm-mvs" or options.photogrammetry.pose_source == "known"
+    camera_rmse_mm = 0.0 if exact_poses else photogrammetry_details.get("alignment", {}).get("camera_rmse_mm")
+    return usability.judge(completeness_bars, camera_rmse_mm, seen, cloud_instance)
 
 
 def _write_point_files(stage_dir, truth, points, colors, baked):
-    from ..truth.labels import role_index_to_class
-
     gt_colors = np.full((len(truth.points), 3), 200, dtype=np.uint8)
     ply.write_points(stage_dir / "gt_points.ply", truth.points, gt_colors, truth.bar_id,
                      role_index_to_class(truth.role), np.zeros(len(truth.points), dtype=np.float32))
@@ -416,10 +433,7 @@ def _write_point_files(stage_dir, truth, points, colors, baked):
 
 
 def software_versions() -> dict:
-    import numpy
-    import scipy
-
-    versions = {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
+    versions = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
                 "rebar_synth": tomllib.loads((EXTENSION_DIR / "blender_manifest.toml").read_text())["version"]}
     bpy = sys.modules.get("bpy")  # only if this process runs Blender: importing it costs a second
     if bpy is not None:
@@ -432,7 +446,7 @@ def _failed_metrics(spec, options, stages, rendered, failure: ReconstructionFail
             "layout": spec["layout"]["rule"], "capture": spec["capture"],
             "device": rendered["device"] if rendered else None, "stages": stages.records,
             "total_seconds": round(stages.total, 3), "photogrammetry": failure.details,
-            "software": software_versions()}
+            "usable": usability.not_reconstructed(failure.reason), "software": software_versions()}
 
 
 def _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance) -> dict:

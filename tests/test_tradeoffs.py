@@ -59,6 +59,9 @@ def test_every_number_in_the_report_tables_is_a_cell_of_the_row_it_names(suite):
         if cells and cells[0] in rows:
             values = set(rows[cells[0]].values())
             for cell in cells[1:]:
+                if cell in values:  # a cell printed verbatim (a reason, a failure) is its CSV cell
+                    checked += len(NUMBER.findall(cell))
+                    continue
                 for number in NUMBER.findall(cell):
                     assert number in values, f"{number} in the row of {cells[0]} is not in its CSV row"
                     checked += 1

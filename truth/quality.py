@@ -7,7 +7,9 @@
 - F-score: the harmonic mean of the share of points within the tolerance
   (precision) and the completeness (recall).
 Completeness is also given for the bars alone: they are what a network has
-to find, and the ground outnumbers them.
+to find, and the ground outnumbers them.  ``bar_completeness`` computes that
+share alone, from the distances the labels already hold, for the modes whose
+full quality is not measured (depth): it is what truth/usability.py judges.
 """
 
 from __future__ import annotations
@@ -20,6 +22,10 @@ from ..capture.depth_model import NOISELESS, view_points, voxel_keys
 from .ground_truth import BarDistance
 
 TOLERANCE_M = 0.002
+# Rendered bars stand off their nominal surface by their ribs and profile chords (under a millimetre
+# at every level of detail): a point within the tolerance of a rendered bar is within this much more
+# of the nominal one.
+BAR_RELIEF_M = 0.002
 VISIBLE_SPACING_M = 0.001  # thinning of the visible surface: finer than the tolerance, so it does not bias completeness
 
 
@@ -32,33 +38,39 @@ def surface_distance(points: np.ndarray, bars: BarDistance, ground_z: float | No
 
 
 def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intrinsics: Intrinsics,
-                    camera_to_world: list[np.ndarray], box=None) -> tuple[np.ndarray, np.ndarray]:
+                    camera_to_world: list[np.ndarray], box=None,
+                    bars_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Exact points of what the cameras saw (from the renderer's depth), thinned on a 1 mm grid;
-    also whether each lies on a bar.
+    also the bar each lies on (its id, 0 where it is no bar).
 
     ``box`` (low, high corners): only what lies inside, the region the sample keeps of every cloud
     (the bars and a margin, as a user crops a scan).  Ground the cameras saw beyond it is dropped
     from every reconstruction alike, and counting it as missing would measure the crop, not the
-    reconstruction."""
+    reconstruction.  ``bars_only``: only what the cameras saw of the bars (a tenth of the pixels)."""
     rng = np.random.default_rng(0)  # the noiseless model draws nothing; view_points wants a generator
-    points, on_bar = [], []
+    points, bar_ids = [], []
     for depth, instance, pose in zip(depths, instances, camera_to_world):
+        if bars_only:
+            depth = np.where(instance > 0, depth, 0.0)  # a depth of 0 is no surface to view_points
         got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
         seen, pixels = got.points, got.pixels
         if box is not None:
             inside = np.all((seen >= box[0]) & (seen <= box[1]), axis=1)
             seen, pixels = seen[inside], pixels[inside]
         points.append(seen)
-        on_bar.append(instance[pixels[:, 1], pixels[:, 0]] > 0)
+        bar_ids.append(instance[pixels[:, 1], pixels[:, 0]].astype(np.int32))
     if not points:
-        return np.zeros((0, 3)), np.zeros(0, dtype=bool)
-    points, on_bar = np.concatenate(points), np.concatenate(on_bar)
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int32)
+    points, bar_ids = np.concatenate(points), np.concatenate(bar_ids)
     _, keep = np.unique(voxel_keys(points, VISIBLE_SPACING_M), return_index=True)
-    return points[keep], on_bar[keep]
+    return points[keep], bar_ids[keep]
 
 
-def quality(points: np.ndarray, visible: np.ndarray, visible_on_bar: np.ndarray, bars: BarDistance,
+def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, bars: BarDistance,
             ground_z: float | None, tolerance_m: float = TOLERANCE_M) -> dict:
+    """Accuracy, completeness and F-score of ``points`` against the ``visible`` true surface, whose
+    ``visible_bar`` (from visible_surface) is the bar id of each visible point, 0 off the bars."""
+    visible_on_bar = np.asarray(visible_bar) > 0
     if len(points) == 0:
         return {"points": 0, "tolerance_mm": tolerance_m * 1000, "accuracy_median_mm": None,
                 "accuracy_p95_mm": None, "precision": 0.0, "completeness": 0.0, "completeness_bars": 0.0,
@@ -75,3 +87,19 @@ def quality(points: np.ndarray, visible: np.ndarray, visible_on_bar: np.ndarray,
             "precision": round(precision, 4), "completeness": round(completeness, 4),
             "completeness_bars": None if bars_covered is None else round(bars_covered, 4),
             "f_score": round(f_score, 4)}
+
+
+def bar_completeness(points: np.ndarray, to_bars: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray,
+                     tolerance_m: float = TOLERANCE_M) -> float | None:
+    """Share of the visible bar surface with a point of ``points`` within the tolerance: quality's
+    ``completeness_bars``, from each point's distance to the bars (``to_bars``, exact within a few
+    millimetres, as the labels' distances are).  Only points near a bar can cover it, so the search
+    runs over those alone; None when the cameras saw no bar."""
+    on_bar = np.asarray(visible_bar) > 0
+    if not on_bar.any():
+        return None
+    near = np.asarray(points)[np.asarray(to_bars) <= tolerance_m + BAR_RELIEF_M]
+    if len(near) == 0:
+        return 0.0
+    gap = cKDTree(near).query(visible[on_bar], distance_upper_bound=tolerance_m, workers=-1)[0]
+    return round(float((gap <= tolerance_m).mean()), 4)
