@@ -149,6 +149,20 @@ def test_mesh_mode_samples_every_true_surface_without_rendering(tmp_path):
     assert set(np.unique(points["instance"])) == {0} | {b["id"] for b in spec["bars"]}
     assert np.abs(points["distance"][points["instance"] > 0]).max() < 1e-6
     assert (points["semantic"][points["instance"] == 0] == 1).all()  # the rest is ground
+    usable = json.loads((tmp_path / "m" / "metrics.json").read_text())["usable"]
+    assert usable == {"ok": True, "failures": [], "completeness_bars": 1.0, "camera_rmse_mm": 0.0,
+                      "bars_seen": len(spec["bars"]), "bars_missing": []}  # the true surface: complete by construction
+
+
+def test_a_depth_sample_is_judged_usable_on_what_its_cameras_saw(depth_sample):
+    metrics = json.loads((depth_sample / "metrics.json").read_text())
+    spec = json.loads((depth_sample / "spec.json").read_text())
+    usable = metrics["usable"]
+    # Measured 0.899 on this scene: 8 views at 320x240 see the upper faces of all six bars.
+    assert metrics["quality"]["completeness_bars"] == pytest.approx(0.90, abs=0.03)
+    assert usable["completeness_bars"] == metrics["quality"]["completeness_bars"]
+    assert usable["ok"] and usable["failures"] == [] and usable["camera_rmse_mm"] == 0.0  # exact poses
+    assert usable["bars_seen"] == len(spec["bars"]) and usable["bars_missing"] == []
 
 
 @pytest.mark.parametrize("args, field", [
