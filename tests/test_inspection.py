@@ -150,6 +150,7 @@ def test_an_ifc_design_inspects_like_the_spec(tmp_path, slab_with_defects):
     ("scan_without_points", "holds no points.ply"),
     ("design_in_mm", "units: 'mm' is not allowed"),
     ("unknown_defect", "'bend' is not a defect"),
+    ("unknown_size", "--diameters: 'D99' is not a known bar size; allowed: auto, cns, astm or designations"),
 ])
 def test_bad_input_gives_one_clear_line(tmp_path, slab_with_defects, case, message):
     import ifcopenshell
@@ -174,10 +175,28 @@ def test_bad_input_gives_one_clear_line(tmp_path, slab_with_defects, case, messa
         args = ["generate", "--layout", "slab", "--no-blend", "--defects", '[{"type": "bend"}]']
     else:
         args = [command, "--design", str(design), "--scan", str(scan)]
+    if case == "unknown_size":
+        args += ["--diameters", "D10,D99"]
     out = tmp_path / "out"
     result = run_cli(*args, "--out", str(out))
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and message in result.stderr and "Traceback" not in result.stderr
+    assert not out.exists()
+
+
+def test_a_scan_with_too_little_steel_to_register_is_unusable_not_a_mistake(tmp_path, slab_with_defects):
+    """--register always on the ground and 60 scattered bar points: a data outcome, one line and exit 3."""
+    data = ply.read(slab_with_defects / "points.ply")
+    bars = np.flatnonzero(data["instance"] > 0)
+    keep = np.sort(np.r_[np.flatnonzero(data["instance"] == 0), bars[::len(bars) // 60][:60]])
+    scan = tmp_path / "barely_any_steel.ply"
+    ply.write(scan, data[keep])
+    out = tmp_path / "report"
+    result = run_cli("inspect", "--design", str(slab_with_defects / "design.json"), "--scan", str(scan),
+                     "--register", "always", "--out", str(out))
+    assert result.returncode == 3, result.stderr
+    assert result.stderr.startswith("unusable: the scan holds 0 rebar points") and result.stderr.count("\n") == 1
+    assert "too few to register it to the design (--register always needs 100)" in result.stderr
     assert not out.exists()
 
 
