@@ -66,7 +66,7 @@ def _targets(rows: list[dict]) -> list[str]:
                          f"{full['warm_s']:.2f} s warm | {_yes(full['cold_s'] < BUILD_SECONDS_TARGET)} |")
         if full and auto:
             share = auto["vertices"] / full["vertices"]
-            lines.append(f"| {scene}, auto at {PHONE_GSD_MM:.2f} mm/px uses <= {AUTO_SHARE_TARGET:.0%} of full-rib "
+            lines.append(f"| {scene}, auto at {PHONE_GSD_MM:.2f} mm/px uses <= {AUTO_SHARE_TARGET * 100:g} % of full-rib "
                          f"vertices | {100 * share:.2f} % | {_yes(share <= AUTO_SHARE_TARGET)} |")
     return lines
 

@@ -170,10 +170,10 @@ def _photogrammetry_finding(rows: list[dict]) -> list[str]:
     points = int(np.mean([r["points"] for r in group]))
     against = f" against {_mean_score(depth, 'ap50'):.1f} on the `depth` slab" if depth else ""
     unmeasured = sp["designed"] - sp["n"]
+    coverage = (f"{unmeasured} of its {sp['designed']} design spacings are not measured: the targets above are "
+                "judged on what was." if unmeasured else "Every design spacing is measured.")
     return ["", f"The `sfm-mvs` slab ({points:,} points) has {sp['n']} of {sp['designed']} spacings measured and "
-                f"AP50 {_mean_score(group, 'ap50'):.1f}{against}.{_coverage_sentence(group)} "
-                f"{unmeasured} of its {sp['designed']} design spacings are not measured: the targets above are "
-                "judged on what was."]
+                f"AP50 {_mean_score(group, 'ap50'):.1f}{against}.{_coverage_sentence(group)} {coverage}"]
 
 
 def _failures(rows: list[dict]) -> list[str]:

@@ -36,7 +36,7 @@ SAMPLE_MINUTES_TARGET = 10.0
 ACCURACY_TARGET_MM = 1.0
 COMPLETENESS_TARGET = 0.7
 TAG_SCALE_TARGET = 0.0025  # the inspection paper's 0.25 % on a column
-USABLE_RULE = (f"a usable output: a cloud covering at least {usability.MIN_BAR_COMPLETENESS * 100:g} % of the "
+USABLE_RULE = (f"a cloud covering at least {usability.MIN_BAR_COMPLETENESS * 100:g} % of the "
                f"visible bar surface, cameras under {usability.MAX_CAMERA_RMSE_MM:g} mm RMS from the truth and every "
                "bar the cameras see in the cloud (truth/usability.py)")
 
@@ -159,7 +159,9 @@ def sweep_finding(table: list[dict]) -> str:
     for key, what, fmt in (("accuracy_median_mm", "median accuracy", "{:.2f} mm"),
                            ("completeness_bars", "bar completeness", "{:.1%}")):
         ends = _extremes(table, key)
-        if ends:
+        if ends and ends[0][key] == ends[1][key]:
+            sentences.append(f"{what} of the reconstructed runs is {fmt.format(ends[0][key])} at every value")
+        elif ends:
             low, high = ends
             sentences.append(f"{what} of the reconstructed runs ranges from {fmt.format(low[key])} ({low['value']}) "
                              f"to {fmt.format(high[key])} ({high['value']})")
@@ -185,7 +187,8 @@ def sweep_intro() -> list[str]:
             f"(the tests' scene). A reconstruction fails when SfM registers under {options.min_registered:.0%} of "
             f"the images, the aligned cameras are over {MAX_CAMERA_RMSE_MM:g} mm RMS from the truth, or fusion "
             f"keeps under {MIN_DENSE_POINTS} points; the sample then has status `failed`, its reason, and no "
-            f"points. A run succeeds only with {USABLE_RULE}; means are over the runs that reconstructed.", ""]
+            f"points. A run succeeds only when its output is usable: {USABLE_RULE}; means are over the runs that "
+            "reconstructed.", ""]
 
 
 def run_sweep_suite(folder: Path) -> str:

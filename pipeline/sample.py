@@ -4,8 +4,8 @@ Reconstruction modes:
 - ``mesh``: uniform sampling of the true surfaces (bars and ground), the
   simple baseline the synthetic-data paper argues against; needs no render.
 - ``depth``: only what the cameras see, from the renderer's exact depth,
-  degraded by the MVS-like error model of core/depth_model.py;
-- ``sfm-mvs``: photogrammetry on the renders (photogrammetry.py): SfM, dense
+  degraded by the MVS-like error model of capture/depth_model.py;
+- ``sfm-mvs``: photogrammetry on the renders (recon/photogrammetry.py): SfM, dense
   stereo and fusion, brought into the true frame by the pose source.
 
 The sample is written into a staging folder and moved into place whole.  A
@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import cv2
 import numpy as np
 import scipy
 
@@ -162,7 +163,8 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
     wanted = options.apriltag_mm or (DEFAULT_APRILTAG_MM if options.photogrammetry.pose_source == "apriltag" else None)
     if wanted is None or any(m["type"] == "apriltag" for m in spec["markers"]):
         return
-    from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m  # deferred: it loads cv2 and scipy.optimize
+    # Deferred: capture.apriltag loads scipy.optimize, which only a sample with a tag needs.
+    from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
 
     size = wanted / 1000
     low, high = cam.bar_bounds(bar_models(spec))
@@ -300,8 +302,6 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
 
 
 def _write_masks(spec, data, stage_dir, names, intrinsics):
-    import cv2  # deferred: OpenCV costs CLI start-up, and mesh samples write no masks
-
     role_of = {bar["id"]: bar["role"] for bar in spec["bars"]}
     (stage_dir / "masks").mkdir()
 
@@ -378,8 +378,6 @@ def _colors_at(images, k, pixels, spec, instance):
     """The rendered colour of each pixel; without renders, the bar's base colour (ground grey)."""
     if not images:
         return _bar_palette(spec)[instance[pixels[:, 1], pixels[:, 0]]]
-    import cv2  # deferred: OpenCV costs CLI start-up, and only rendered colours need it
-
     image = cv2.imread(str(images[k]), cv2.IMREAD_COLOR)[..., ::-1]
     return image[pixels[:, 1], pixels[:, 0]]
 

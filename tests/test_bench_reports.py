@@ -401,3 +401,14 @@ def test_the_report_carries_its_stamp_and_the_level_verdict_follows_the_rows(gri
     for cost, verdict_text in ((120.0, "lies on"), (90.0, "does not lie on")):
         text = tradeoffs(base + [dict(coarse, total_s=cost, completeness_bars_pct=30.0)])
         assert f"The automatic level (`sfm-mvs-gt-align-auto-v48/0`) {verdict_text} the front" in text
+
+
+def test_a_sweep_finding_with_one_value_everywhere_says_so(depth_metrics):
+    finding = photogrammetry.sweep_finding(summary(["4", "8"], sweep_rows(
+        depth_metrics, {"4": 0.5, "8": 0.5}, {"4": True, "8": True})))
+    assert "median accuracy of the reconstructed runs is 0.50 mm at every value" in finding
+
+
+def test_a_photogrammetric_slab_with_every_spacing_measured_says_so(inspected):
+    report = inspection.inspect_report([inspect_row(inspected, "sfm-mvs", 0.5)])
+    assert "Every design spacing is measured." in report and "are not measured" not in report
