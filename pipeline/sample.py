@@ -32,7 +32,7 @@ import numpy as np
 import scipy
 
 from ..capture import cameras as cam, camera_files, render_presets
-from ..capture.depth_model import DepthErrorModel, merge, view_points
+from ..capture.depth_model import NOISELESS, DepthErrorModel, merge, view_points, voxel_keys
 from ..common.errors import ReconstructionFailed, UserError
 from ..common.memory import peak_rss_mb
 from ..common.rng import stream
@@ -56,6 +56,7 @@ APRILTAG_GAP_M = 0.02  # between the bars' bounds and the tag card
 APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
 DEPTH_VIEW_STREAM = 2  # sub-stream of "reconstruction" per depth view (1: the true-surface samples)
 GT_SPACING_M = 1.5e-3  # true-surface samples for the paper's nearest-neighbour labels and gt_points.ply
+VISIBLE_SPACING_M = 0.001  # the visible surface's thinning: finer than the tolerance, not to bias completeness
 
 
 @dataclass(frozen=True)
@@ -215,8 +216,7 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
         cloud_quality, visible_bar = None, None
         if options.mode != "mesh":  # mesh mode's cloud is the true surface itself: complete by construction
             cloud_quality, visible_bar = stages.run("quality", _quality, spec, options, points, baked, rendered,
-                                                    intrinsics, poses, distance,
-                                                    _crop_box(bars, options.crop_margin_m))
+                                                    intrinsics, poses, distance, _crop_box(bars, options.crop_margin_m))
         metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
         if options.mode == "sfm-mvs":
             metrics["photogrammetry"] = capture.details
@@ -397,16 +397,43 @@ def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, tru
 RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points, "sfm-mvs": _photogrammetry_points}
 
 
+def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intrinsics: cam.Intrinsics,
+                    camera_to_world: list[np.ndarray], box=None,
+                    bars_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Exact points of what the cameras saw (the renderer's depth), thinned on a 1 mm grid, and the
+    bar each lies on (its id, 0 where it is no bar).  ``box`` (low, high corners): only what lies inside, the region the sample keeps of every cloud
+    (the bars and a margin, as a user crops a scan).  Ground the cameras saw beyond it is dropped
+    from every reconstruction alike, and counting it as missing would measure the crop, not the
+    reconstruction.  ``bars_only``: only what the cameras saw of the bars (a tenth of the pixels)."""
+    rng = np.random.default_rng(0)  # the noiseless model draws nothing; view_points wants a generator
+    points, bar_ids = [], []
+    for depth, instance, pose in zip(depths, instances, camera_to_world):
+        if bars_only:
+            depth = np.where(instance > 0, depth, 0.0)  # a depth of 0 is no surface to view_points
+        got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
+        seen, pixels = got.points, got.pixels
+        if box is not None:
+            inside = np.all((seen >= box[0]) & (seen <= box[1]), axis=1)
+            seen, pixels = seen[inside], pixels[inside]
+        points.append(seen)
+        bar_ids.append(instance[pixels[:, 1], pixels[:, 0]].astype(np.int32))
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0, dtype=np.int32)
+    points, bar_ids = np.concatenate(points), np.concatenate(bar_ids)
+    _, keep = np.unique(voxel_keys(points, VISIBLE_SPACING_M), return_index=True)
+    return points[keep], bar_ids[keep]
+
+
 def _quality(spec, options, points, baked, rendered, intrinsics, poses, distance, box):
     """The cloud's quality against what the cameras saw, and the bar id of each visible point.
     sfm-mvs measures all of it; depth, whose errors its model sets, only the bar completeness the
     usable judgement needs (the full measure would double the mode's seconds)."""
     depths, instances = [view.depth for view in rendered["data"]], [view.instance for view in rendered["data"]]
     if options.mode != "sfm-mvs":
-        visible, visible_bar = quality.visible_surface(depths, instances, intrinsics, poses, box, bars_only=True)
+        visible, visible_bar = visible_surface(depths, instances, intrinsics, poses, box, bars_only=True)
         bars_covered = quality.bar_completeness(points, baked.distance, visible, visible_bar)
         return {"tolerance_mm": quality.TOLERANCE_M * 1000, "completeness_bars": bars_covered}, visible_bar
-    visible, visible_bar = quality.visible_surface(depths, instances, intrinsics, poses, box)
+    visible, visible_bar = visible_surface(depths, instances, intrinsics, poses, box)
     ground_z = 0.0 if spec["ground"]["type"] != "none" else None
     return quality.quality(points, visible, visible_bar, distance, ground_z), visible_bar
 

@@ -8,6 +8,7 @@ import pytest
 from rebar_synth.model import layouts, spec as spec_mod
 from rebar_synth.truth import quality, usability
 from rebar_synth.capture.cameras import look_at, phone_intrinsics
+from rebar_synth.pipeline.sample import visible_surface
 from rebar_synth.truth.ground_truth import BarDistance, sample_surface
 
 HEIGHT_M = 0.5
@@ -23,9 +24,9 @@ def _ground_view():
 
 def test_completeness_counts_only_the_visible_surface_inside_the_kept_region():
     intrinsics, depth, pose = _ground_view()
-    everything, _ = quality.visible_surface([depth], [np.zeros(depth.shape, np.int32)], intrinsics, [pose])
+    everything, _ = visible_surface([depth], [np.zeros(depth.shape, np.int32)], intrinsics, [pose])
     box = (AWAY - [1.0, 1.0, 0.01], AWAY + [0.0, 1.0, 0.01])  # the half of x <= 50 m
-    kept, on_bar = quality.visible_surface([depth], [np.zeros(depth.shape, np.int32)], intrinsics, [pose], box)
+    kept, on_bar = visible_surface([depth], [np.zeros(depth.shape, np.int32)], intrinsics, [pose], box)
     assert np.all(kept[:, 0] <= AWAY[0]) and not on_bar.any()
     assert 0.4 < len(kept) / len(everything) < 0.6
     # A reconstruction of exactly the kept half is complete there, and half complete against all it saw.
@@ -40,9 +41,9 @@ def test_the_visible_surface_names_the_bar_of_each_point_and_can_keep_the_bars_a
     intrinsics, depth, pose = _ground_view()
     instance = np.zeros(depth.shape, np.int32)
     instance[:, :20] = 5  # a quarter of the image shows bar 5
-    everything, bar_id = quality.visible_surface([depth], [instance], intrinsics, [pose])
+    everything, bar_id = visible_surface([depth], [instance], intrinsics, [pose])
     assert set(np.unique(bar_id)) == {0, 5} and 0.2 < (bar_id == 5).mean() < 0.3
-    bars, bars_id = quality.visible_surface([depth], [instance], intrinsics, [pose], bars_only=True)
+    bars, bars_id = visible_surface([depth], [instance], intrinsics, [pose], bars_only=True)
     assert np.all(bars_id == 5) and len(bars) == (bar_id == 5).sum()
 
 

@@ -3,7 +3,8 @@
 - accuracy: distance of each reconstructed point to the nearest true surface
   (a bar's nominal surface, or the ground plane), median and 95th percentile;
 - completeness: the share of the *visible* true surface (what the cameras'
-  exact depth saw) with a reconstructed point within the tolerance;
+  exact depth saw: pipeline/sample.py ``visible_surface``) with a reconstructed
+  point within the tolerance;
 - F-score: the harmonic mean of the share of points within the tolerance
   (precision) and the completeness (recall).
 Completeness is also given for the bars alone: they are what a network has
@@ -17,8 +18,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..capture.cameras import Intrinsics
-from ..capture.depth_model import NOISELESS, view_points, voxel_keys
 from .ground_truth import BarDistance
 
 TOLERANCE_M = 0.002
@@ -26,7 +25,6 @@ TOLERANCE_M = 0.002
 # at every level of detail): a point within the tolerance of a rendered bar is within this much more
 # of the nominal one.
 BAR_RELIEF_M = 0.002
-VISIBLE_SPACING_M = 0.001  # thinning of the visible surface: finer than the tolerance, so it does not bias completeness
 
 
 def surface_distance(points: np.ndarray, bars: BarDistance, ground_z: float | None) -> np.ndarray:
@@ -37,39 +35,10 @@ def surface_distance(points: np.ndarray, bars: BarDistance, ground_z: float | No
     return np.minimum(to_bars, np.abs(points[:, 2] - ground_z))
 
 
-def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intrinsics: Intrinsics,
-                    camera_to_world: list[np.ndarray], box=None,
-                    bars_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Exact points of what the cameras saw (from the renderer's depth), thinned on a 1 mm grid;
-    also the bar each lies on (its id, 0 where it is no bar).
-
-    ``box`` (low, high corners): only what lies inside, the region the sample keeps of every cloud
-    (the bars and a margin, as a user crops a scan).  Ground the cameras saw beyond it is dropped
-    from every reconstruction alike, and counting it as missing would measure the crop, not the
-    reconstruction.  ``bars_only``: only what the cameras saw of the bars (a tenth of the pixels)."""
-    rng = np.random.default_rng(0)  # the noiseless model draws nothing; view_points wants a generator
-    points, bar_ids = [], []
-    for depth, instance, pose in zip(depths, instances, camera_to_world):
-        if bars_only:
-            depth = np.where(instance > 0, depth, 0.0)  # a depth of 0 is no surface to view_points
-        got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
-        seen, pixels = got.points, got.pixels
-        if box is not None:
-            inside = np.all((seen >= box[0]) & (seen <= box[1]), axis=1)
-            seen, pixels = seen[inside], pixels[inside]
-        points.append(seen)
-        bar_ids.append(instance[pixels[:, 1], pixels[:, 0]].astype(np.int32))
-    if not points:
-        return np.zeros((0, 3)), np.zeros(0, dtype=np.int32)
-    points, bar_ids = np.concatenate(points), np.concatenate(bar_ids)
-    _, keep = np.unique(voxel_keys(points, VISIBLE_SPACING_M), return_index=True)
-    return points[keep], bar_ids[keep]
-
-
 def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, bars: BarDistance,
             ground_z: float | None, tolerance_m: float = TOLERANCE_M) -> dict:
     """Accuracy, completeness and F-score of ``points`` against the ``visible`` true surface, whose
-    ``visible_bar`` (from visible_surface) is the bar id of each visible point, 0 off the bars."""
+    ``visible_bar`` (pipeline/sample.py visible_surface) is each visible point's bar id, 0 off the bars."""
     visible_on_bar = np.asarray(visible_bar) > 0
     if len(points) == 0:
         return {"points": 0, "tolerance_mm": tolerance_m * 1000, "accuracy_median_mm": None,
