@@ -218,7 +218,7 @@ def test_the_inspect_panel_runs_inspect_and_colours_the_scan(empty_blend, tmp_pa
     bpy = empty_blend
     rebar_synth.register()
     try:
-        settings = bpy.context.scene.rebar_synth
+        settings = bpy.context.scene.rebar_synth.inspect
         settings.design_path = str(slab_with_defects / "design.json")
         settings.scan_path = str(slab_with_defects)
         settings.report_dir = str(tmp_path / "report")
