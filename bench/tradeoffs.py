@@ -80,7 +80,7 @@ def _sfm(views, preset="auto", pose_source="gt-align", group="reconstruction", l
 _BALANCED = Run("depth-v48-images", "reconstruction", "depth", 48, images=True)
 
 SIZES = {
-    # The tests' configuration: every chart and table, in about two minutes.
+    # The tests' configuration: every chart and table, the fewest runs.
     "tiny": Size(_SMALL_SCENE, _SMALL_PARAMS, (
         Run("mesh-v8", "reconstruction", "mesh", 8),
         Run("depth-v8", "reconstruction", "depth", 8),
@@ -88,7 +88,7 @@ SIZES = {
         _sfm(8),
         _sfm(4, group="stability"),
     ), (0,), (0.0, 1.0), (1.0,)),
-    # --quick: the small scene, about 10 minutes on 2 cores.
+    # --quick: the small scene, every group of the grid and every --quality preset.
     "quick": Size(_SMALL_SCENE, _SMALL_PARAMS, (
         Run("mesh-v12", "reconstruction", "mesh", 12),
         Run("depth-v12", "reconstruction", "depth", 12),
