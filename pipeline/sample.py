@@ -317,8 +317,8 @@ def _write_masks(spec, data, stage_dir, names, intrinsics):
     anns = [ann for _, view_anns in views for ann in view_anns]
     for number, ann in enumerate(anns, start=1):
         ann["id"] = number
-    (stage_dir / "coco.json").write_text(json.dumps(coco.document([v[0] for v in views], anns)) + "\n",
-                                         encoding="utf-8")
+    document = coco.document([v[0] for v in views], anns, version=software_versions()["rebar_synth"])
+    (stage_dir / "coco.json").write_text(json.dumps(document) + "\n", encoding="utf-8")
 
 
 @dataclass

@@ -110,7 +110,8 @@ def test_the_built_zip_installs_as_an_extension_and_its_operator_runs(tmp_path):
     assert "INSTALLED-OK" in run.stdout
     site = user_dir / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
     assert all((site / name).is_dir() for name in ("scipy", "cv2", "tqdm", "pycolmap", "sklearn", "ifcopenshell",
-                                                   "shapely", "joblib"))  # the wheels came
+                                                   "shapely", "joblib", "trimesh", "laspy", "lazrs",
+                                                   "pycocotools"))  # the wheels came (psutil is Windows-only)
 
 
 def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):

@@ -72,7 +72,11 @@ def test_every_module_of_the_package_imports_without_resource():
 
 @pytest.mark.skipif(sys.platform != "linux", reason="/proc/self/status is Linux's")
 def test_peak_rss_agrees_with_the_kernels_high_water_mark():
-    """A fresh process that touches 300 MiB: peak_rss_mb is the kernel's VmHWM, in MiB (not KiB, not bytes)."""
+    """A child of this process that touches 300 MiB: peak_rss_mb is its own peak, in MiB (not KiB, not bytes).
+
+    Run under pytest (over 1 GiB with bpy loaded), ru_maxrss gave the parent's 1,682 MiB: Linux carries it
+    across fork and exec.  The kernel's VmHWM is the child's own.
+    """
     code = (f"from {PACKAGE}.common.memory import peak_rss_mb\nimport numpy as np\n"
             "block = np.ones(300 * 2**20 // 8)  # every page written, so resident\n"
             "ours = peak_rss_mb()\n"
