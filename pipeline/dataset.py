@@ -20,7 +20,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import pickle
 import shutil
 import subprocess
 import sys
@@ -33,7 +32,7 @@ from tqdm import tqdm
 
 from .sample import software_versions
 from ..common.errors import UserError
-from ..formats import ply
+from ..formats import coco, oneformer3d, ply
 from ..formats.staged import write_text
 from ..truth.labels import SEMANTIC_CLASSES
 
@@ -150,8 +149,9 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
             entry |= {"status": "failed", "reason": status[s][1] or failures.get(s, "no complete sample folder")}
         samples.append(entry)
     splits = {name: [sample_name(s) for s in ok if split_of[s] == name] for name in ("train", "val")}
+    software = _sample_software(out, ok) or software_versions()
     _write_oneformer3d(out, ok, splits)
-    _write_coco(out, splits)
+    _write_coco(out, splits, software["rebar_synth"])
     document = {
         "schema": SCHEMA, "version": 1, "sample_arguments": sample_args, "first_seed": seed, "count": len(seeds),
         "samples": samples, "splits": splits, "classes": {str(k): v for k, v in SEMANTIC_CLASSES.items()},
@@ -159,7 +159,7 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
                                     "semantic_mask": "semantic_mask/<name>.bin",
                                     "infos": [f"rebar_infos_{k}.pkl" for k in splits]},
                     "coco": [f"coco_{k}.json" for k in splits]},
-        "software": _sample_software(out, ok) or software_versions(),
+        "software": software,
     }
     write_text(out / "dataset.json", json.dumps(document, indent=1) + "\n")
     return document
@@ -183,37 +183,23 @@ def _sample_software(out: Path, ok: list[int]) -> dict | None:
 
 
 def _write_oneformer3d(out: Path, ok: list[int], splits: dict[str, list[str]]) -> None:
-    for sub in ("points", "instance_mask", "semantic_mask"):
+    for sub in oneformer3d.FOLDERS:
         (out / sub).mkdir(exist_ok=True)
-    for s in ok:
-        name = sample_name(s)
-        data = ply.read(out / "samples" / name / "points.ply")
-        xyzrgb = np.stack([data[k].astype(np.float32) for k in ("x", "y", "z", "red", "green", "blue")], axis=1)
-        xyzrgb.tofile(out / "points" / f"{name}.bin")
-        data["instance"].astype(np.int64).tofile(out / "instance_mask" / f"{name}.bin")
-        data["semantic"].astype(np.int64).tofile(out / "semantic_mask" / f"{name}.bin")
-    classes = [SEMANTIC_CLASSES[c] for c in sorted(SEMANTIC_CLASSES) if c >= 2]
+    entries = {sample_name(s): oneformer3d.write_sample(out, sample_name(s),
+                                                        ply.read(out / "samples" / sample_name(s) / "points.ply"))
+               for s in ok}
     for split_name, names in splits.items():
-        infos = {
-            "metainfo": {"dataset": "rebar_synth", "info_version": "1.1", "classes": classes,
-                         "categories": {SEMANTIC_CLASSES[c]: c for c in sorted(SEMANTIC_CLASSES) if c >= 2}},
-            "data_list": [{"sample_idx": name, "lidar_points": {"num_pts_feats": 6, "lidar_path": f"{name}.bin"},
-                           "pts_instance_mask_path": f"{name}.bin", "pts_semantic_mask_path": f"{name}.bin"}
-                          for name in names],
-        }
-        with open(out / f"rebar_infos_{split_name}.pkl", "wb") as f:
-            pickle.dump(infos, f, protocol=4)
+        oneformer3d.write_infos(out / f"rebar_infos_{split_name}.pkl", [entries[name] for name in names])
 
 
-def _write_coco(out: Path, splits: dict[str, list[str]]) -> None:
+def _write_coco(out: Path, splits: dict[str, list[str]], version: str) -> None:
     for split_name, names in splits.items():
-        images, anns, categories = [], [], []
+        images, anns = [], []
         for name in names:
             path = out / "samples" / name / "coco.json"
             if not path.is_file():
                 continue
             sample = json.loads(path.read_text(encoding="utf-8"))
-            categories = sample["categories"]
             remap = {}
             for image in sample["images"]:
                 remap[image["id"]] = len(images) + 1
@@ -221,6 +207,5 @@ def _write_coco(out: Path, splits: dict[str, list[str]]) -> None:
                                        "mask": f"samples/{name}/{image['mask']}"})
             for ann in sample["annotations"]:
                 anns.append(ann | {"id": len(anns) + 1, "image_id": remap[ann["image_id"]]})
-        document = {"info": {"description": f"Rebar Synth {split_name} split"}, "images": images,
-                    "annotations": anns, "categories": categories}
-        (out / f"coco_{split_name}.json").write_text(json.dumps(document) + "\n", encoding="utf-8")
+        document = coco.document(images, anns, f"Rebar Synth {split_name} split", version)
+        write_text(out / f"coco_{split_name}.json", json.dumps(document) + "\n")
