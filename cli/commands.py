@@ -2,7 +2,8 @@
 
 Some commands import their domain module inside the function, as it costs start-up time every other
 command would pay: segmentation brings scikit-learn (about a second), IFC ifcopenshell (0.3 s), the
-benchmarks their suites, and the scene bpy (seconds, and Blender's add-ons).
+benchmarks their suites, and the scene bpy (seconds, and Blender's add-ons).  Scan and mesh files
+import trimesh and laspy inside formats/scans.py and formats/mesh_export.py, for the same reason.
 """
 
 from __future__ import annotations
@@ -16,9 +17,10 @@ from tqdm import tqdm
 
 from .parser import EXTENSION_DIR, forwarded_sample_arguments, make_spec_from_args, parse_params, sample_options
 from ..common.errors import UserError
-from ..formats import ply
+from ..formats import mesh_export, ply, scans
 from ..formats.staged import staged_file, staged_folder, write_text
 from ..inspection import instance_metrics
+from ..inspection.prediction_files import prediction_from_instances
 from ..model import layouts, spec as spec_mod
 from ..model.appearance import hdri_files
 from ..pipeline.dataset import run_dataset
@@ -91,18 +93,25 @@ def cmd_sweep(args) -> int:
 
 
 def _points_file(path: Path, field: str) -> Path:
-    """A sample folder's points.ply, or a .ply file."""
+    """A sample folder's points.ply, or the file itself."""
     file = path / "points.ply" if path.is_dir() else path
-    if not file.is_file():
-        where = f"'{path}' holds no points.ply" if path.is_dir() else f"no such file '{path}'"
-        raise UserError(f"{where}; allowed: a sample folder with points.ply (a failed sample has none) or a .ply file",
-                        field=field)
+    if path.is_dir() and not file.is_file():
+        raise UserError(f"'{path}' holds no points.ply; allowed: a sample folder with points.ply (a failed sample "
+                        "has none) or a scan file", field=field)
     return file
 
 
+def _read_scan(path: Path, args, field: str) -> scans.Scan:
+    """A sample folder's points or any scan file, as metric Z-up points (--units, --up, --sample-mm)."""
+    return scans.read_scan(_points_file(path, field), args.units, args.up, args.sample_mm, field)
+
+
+CLOUD_PREDICTIONS = (".ply", ".las", ".laz")  # clouds that carry named per-point fields
+
+
 def cmd_evaluate(args) -> int:
-    data = ply.read(_points_file(args.sample, "--sample"))
-    prediction = instance_metrics.load_prediction(args.pred, len(data))
+    data = ply.read(_points_file(args.sample, "--sample"), "--sample")
+    prediction, carried = _prediction(args, data)
     result = instance_metrics.evaluate(data["instance"], data["semantic"], prediction,
                                        instance_metrics.PRODUCT_CLASSES, min_region_size=args.min_region_size)
     if args.out:
@@ -110,8 +119,55 @@ def cmd_evaluate(args) -> int:
     overall = result["all"]
     print("all bars: " + ", ".join(f"{k} {'-' if overall[k] is None else f'{overall[k]:.1f}'}"
                                    for k in ("ap_coco", "ap_scannet", "ap50", "ap25", "precision50", "recall50"))
-          + (f" (wrote {args.out})" if args.out else ""))
+          + carried + (f" (wrote {args.out})" if args.out else ""))
     return 0
+
+
+def _prediction(args, data: np.ndarray) -> tuple[instance_metrics.Prediction, str]:
+    """The prediction over the sample's points, and a note on how it got there when made on another cloud."""
+    is_cloud = args.pred.suffix.lower() in CLOUD_PREDICTIONS
+    if args.scan is None and not is_cloud:
+        return instance_metrics.load_prediction(args.pred, len(data)), ""
+    if args.scan is not None and is_cloud:
+        raise UserError(f"'{args.pred}' is a labelled cloud, its own scan; allowed: --scan only with a .npy, .txt "
+                        "or .npz prediction", field="--scan")
+    if not (np.isfinite(args.match_mm) and args.match_mm > 0):
+        raise UserError(f"{args.match_mm!r} is not a distance; allowed: a distance > 0 mm", field="--match-mm")
+    scan = _read_scan(args.scan, args, "--scan") if args.scan else _read_scan(args.pred, args, "--pred")
+    on_scan = (_cloud_prediction(scan, args.pred) if is_cloud
+               else instance_metrics.load_prediction(args.pred, len(scan.points)))
+    nearest = scans.nearest_within(scan.points, ply.xyz_of(data), args.match_mm / 1000.0)
+    missed = int((nearest < 0).sum())
+    note = (f" (carried from {len(scan.points):,} scan points to the sample's {len(data):,}; {missed:,} had none "
+            f"within {args.match_mm:g} mm)")
+    return _carried_over(on_scan, nearest, len(scan.points)), note
+
+
+def _cloud_prediction(scan: scans.Scan, path: Path) -> instance_metrics.Prediction:
+    if "instance" not in scan.fields:
+        raise UserError(f"'{path}' has no per-point 'instance' (it has {', '.join(scan.fields) or 'only x y z'}); "
+                        "allowed: a PLY property or LAS extra dimension named instance", field="--pred")
+    ids = scan.fields["instance"]
+    if not np.issubdtype(ids.dtype, np.integer) and not np.array_equal(ids, np.round(ids)):
+        raise UserError(f"'{path}' has instance values that are not whole numbers; allowed: integer ids",
+                        field="--pred")
+    return prediction_from_instances(ids.astype(np.int64), _optional(scan, "semantic", np.int64),
+                                     _optional(scan, "score", float))
+
+
+def _optional(scan: scans.Scan, name: str, dtype) -> np.ndarray | None:
+    return scan.fields[name].astype(dtype) if name in scan.fields else None
+
+
+def _carried_over(prediction, nearest: np.ndarray, scan_points: int) -> instance_metrics.Prediction:
+    """Each sample point takes the instances of its nearest scan point (``nearest`` -1: none)."""
+    found = nearest >= 0
+    masks = []
+    for mask in prediction.masks:
+        on_scan = np.zeros(scan_points, dtype=bool)
+        on_scan[mask] = True
+        masks.append(np.flatnonzero(found & on_scan[np.maximum(nearest, 0)]))
+    return instance_metrics.Prediction(masks, prediction.labels, prediction.scores)
 
 
 def cmd_segment(args) -> int:
@@ -119,7 +175,7 @@ def cmd_segment(args) -> int:
 
     if args.out.suffix != ".npz":
         raise UserError(f"'{args.out}' must end in .npz", field="--out")
-    points = ply.read_xyz(_points_file(args.sample, "--sample"))
+    points = _read_scan(args.sample, args, "--sample").points
     result = segment.segment(points)
     ids = np.array(sorted(result.scores), dtype=np.int64)
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -143,7 +199,7 @@ def cmd_inspect(args) -> int:
     from ..inspection import design_check, report_plot  # scikit-learn: see the module docstring
 
     design = load_design(args.design)
-    points = ply.read_xyz(_points_file(args.scan, "--scan"))
+    points = _read_scan(args.scan, args, "--scan").points
     tolerances = design_check.Tolerances(spacing_mm=args.spacing_tolerance_mm,
                                          spacing_ratio=args.spacing_tolerance_ratio,
                                          tie_share_of_member=args.tie_tolerance_share).check()
@@ -206,6 +262,21 @@ def cmd_export_ifc(args) -> int:
     return 0
 
 
+def _design_of(path: Path) -> dict:
+    """A spec or design file, or a sample folder's spec.json (the bars as built)."""
+    file = path / "spec.json" if path.is_dir() else path
+    if not file.is_file():
+        where = f"'{path}' holds no spec.json" if path.is_dir() else f"no such file '{path}'"
+        raise UserError(f"{where}; allowed: a spec .json, a design .ifc or a sample folder", field="--spec")
+    return load_design(file)
+
+
+def cmd_export_mesh(args) -> int:
+    counts = mesh_export.write_mesh(_design_of(args.spec), args.out)
+    print(f"wrote {args.out} ({counts['bars']} bars, {counts['faces']:,} faces)")
+    return 0
+
+
 def _write_json(path: Path, document) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text(path, json.dumps(document, indent=1) + "\n")
@@ -246,4 +317,5 @@ def cmd_bench(args) -> int:
 
 COMMANDS = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "sweep": cmd_sweep,
             "evaluate": cmd_evaluate, "segment": cmd_segment, "inspect": cmd_inspect, "track": cmd_track,
-            "export-ifc": cmd_export_ifc, "validate": cmd_validate, "bench": cmd_bench}
+            "export-ifc": cmd_export_ifc, "export-mesh": cmd_export_mesh, "validate": cmd_validate,
+            "bench": cmd_bench}

@@ -12,6 +12,8 @@ from pathlib import Path
 from ..capture.cameras import SAMPLERS
 from ..capture.render_presets import NAMES as RENDER_PRESETS
 from ..common.errors import UserError
+from ..formats import scans
+from ..formats.mesh_export import SUFFIXES as MESH_EXPORT_SUFFIXES
 from ..model import defects, layouts, spec as spec_mod
 from ..model.appearance import hdri_files
 from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
@@ -101,26 +103,60 @@ def _make_commands(commands) -> None:
     sweep.set_defaults(mode="sfm-mvs")  # where photogrammetry fails; the other modes can be swept too
 
 
+SCAN_FILES = "a sample folder (its points.ply) or a scan file: " + ", ".join(s[1:] for s in scans.SUFFIXES)
+SCAN_FORMATS = ("Scans: PLY (ASCII or binary, any properties; with faces, a mesh), OBJ, GLB/glTF, OFF and STL meshes "
+                "(sampled every --sample-mm), XYZ/TXT/PTS point lists (x y z first on each line), LAS and LAZ.  "
+                "Units: metres, except glTF (metres by its specification) and LAS with a coordinate system "
+                "(its unit); --units overrides.  Up: Z, except glTF (Y); --up overrides.")
+
+
+def _scan_arguments(parser, what: str) -> None:
+    """--units, --up and --sample-mm: how a foreign scan file becomes metric Z-up points."""
+    group = parser.add_argument_group(f"reading {what}")
+    group.add_argument("--units", choices=tuple(scans.UNITS),
+                       help="the file's unit (default: the file's own where it has one, else m)")
+    group.add_argument("--up", choices=scans.UP_AXES, help="the file's up axis (default: y for glTF, else z)")
+    group.add_argument("--sample-mm", type=float, default=scans.DEFAULT_SAMPLE_MM,
+                       help="a mesh becomes one point per SAMPLE_MM x SAMPLE_MM mm of its surface, a grid's density "
+                            f"(default {scans.DEFAULT_SAMPLE_MM}, the labels' own sampling)")
+
+
 def _inspect_commands(commands) -> None:
-    """evaluate, segment, inspect, track, export-ifc and validate: the commands that read and judge."""
+    """evaluate, segment, inspect, track, export-ifc, export-mesh and validate: the commands that read and judge."""
     ev = commands.add_parser("evaluate", help="instance AP of a per-point prediction against a sample's labels",
                              description="AP over IoU 0.50:0.05:0.95 (ap_coco) and 0.50:0.05:0.90 (ap_scannet, "
                                          "ScanNet's code), AP50, AP25, precision and recall at IoU 0.5, per class "
-                                         "and overall.  Prediction formats: inspection/instance_metrics.py.")
+                                         "and overall.  Prediction formats: inspection/prediction_files.py.  A "
+                                         "prediction made on another cloud (--scan, or a labelled cloud as --pred) "
+                                         "is carried to the sample's points, each taking its nearest scan point's "
+                                         "within --match-mm; that cloud must be in the sample's frame.  "
+                                         + SCAN_FORMATS)
     ev.add_argument("--sample", type=Path, required=True, help="sample folder (its points.ply holds the labels)")
-    ev.add_argument("--pred", type=Path, required=True, help="per-point instance ids (.npy/.txt/.npz) or OneFormer3D .npz")
+    ev.add_argument("--pred", type=Path, required=True,
+                    help="per-point instance ids (.npy/.txt/.npz) or OneFormer3D .npz, over the sample's points or "
+                         "--scan's; or a cloud (.ply, .las, .laz) whose points carry an 'instance' property or "
+                         "LAS extra dimension (optional: 'semantic', 'score')")
+    ev.add_argument("--scan", type=Path, help="the scan file the prediction's ids index, when not the sample's own "
+                                              "points.ply: " + ", ".join(s[1:] for s in scans.SUFFIXES))
+    ev.add_argument("--match-mm", type=float, default=10.0,
+                    help="with another cloud: a sample point farther than this from every scan point gets no "
+                         "prediction (default 10)")
     ev.add_argument("--out", type=Path, help="write the full metrics here as JSON")
     ev.add_argument("--min-region-size", type=int, default=100, help="ignore smaller true instances (ScanNet: 100)")
+    _scan_arguments(ev, "--scan or a cloud --pred")
 
-    seg = commands.add_parser("segment", help="baseline instance segmentation of a sample's points (CPU, no training)")
-    seg.add_argument("--sample", type=Path, required=True, help="sample folder with points.ply, or a .ply file")
+    seg = commands.add_parser("segment", help="baseline instance segmentation of a sample's points (CPU, no training)",
+                              description="Writes per-point ids over the scan's points in the order read (a mesh: "
+                                          "its seeded samples, the same at the same --sample-mm).  " + SCAN_FORMATS)
+    seg.add_argument("--sample", type=Path, required=True, help=SCAN_FILES)
     seg.add_argument("--out", type=Path, required=True, help="prediction .npz (instance, line, score_ids, score_values)")
+    _scan_arguments(seg, "--sample")
 
     ins = commands.add_parser("inspect", help="scan against design: diameters, spacings, issues, report picture",
                               description="Writes DIR/report.json and DIR/plan.png.  Defaults: bar spacing +- "
-                                          "max(10 %%, 15 mm), tie spacing +- 1/12 of the member.")
+                                          "max(10 %%, 15 mm), tie spacing +- 1/12 of the member.  " + SCAN_FORMATS)
     ins.add_argument("--design", type=Path, required=True, help="design spec (.json) or IFC (.ifc)")
-    ins.add_argument("--scan", type=Path, required=True, help="sample folder with points.ply, or a .ply file")
+    ins.add_argument("--scan", type=Path, required=True, help=SCAN_FILES)
     ins.add_argument("--out", type=Path, required=True, help="report folder")
     ins.add_argument("--spacing-tolerance-mm", type=float, default=15.0)
     ins.add_argument("--spacing-tolerance-ratio", type=float, default=0.10)
@@ -130,6 +166,7 @@ def _inspect_commands(commands) -> None:
     ins.add_argument("--register", default="auto", choices=("auto", "always", "never"),
                      help="register the scan to the design first (auto: when few points lie on design bars)")
     ins.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+    _scan_arguments(ins, "--scan")
 
     tr = commands.add_parser("track", help="issues across checkpoints: persisting, resolved, new")
     tr.add_argument("--reports", type=Path, nargs="+", required=True, help="report.json files (or folders), in time order")
@@ -138,6 +175,16 @@ def _inspect_commands(commands) -> None:
     ifc = commands.add_parser("export-ifc", help="write a spec as IFC4 (IfcReinforcingBar, swept-disk bodies)")
     ifc.add_argument("--spec", type=Path, required=True)
     ifc.add_argument("--out", type=Path, required=True, help=".ifc file")
+
+    mesh = commands.add_parser("export-mesh", help="write the rebar as a triangle mesh labelled per face (PLY, GLB, OBJ)",
+                               description="Each bar's nominal tube, in metres.  PLY: one mesh with the face "
+                                           "properties bar_id and semantic (the role's class, as in the point "
+                                           "labels), Z up.  GLB (Y up, as glTF requires) and OBJ (Z up): one "
+                                           "object per bar named bar_00001_main.  For CloudCompare, MeshLab, "
+                                           "Open3D or Blender.")
+    mesh.add_argument("--spec", type=Path, required=True,
+                      help="spec (.json), design IFC (.ifc), or a sample folder (its spec.json: the bars as built)")
+    mesh.add_argument("--out", type=Path, required=True, help="mesh file: " + ", ".join(MESH_EXPORT_SUFFIXES))
 
     val = commands.add_parser("validate", help="check a spec file (exit 0 valid, 2 otherwise)")
     val.add_argument("file", type=Path)
