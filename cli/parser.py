@@ -176,7 +176,8 @@ def _inspect_commands(commands) -> None:
     ifc.add_argument("--spec", type=Path, required=True)
     ifc.add_argument("--out", type=Path, required=True, help=".ifc file")
 
-    mesh = commands.add_parser("export-mesh", help="write the rebar as a triangle mesh labelled per face (PLY, GLB, OBJ)",
+    mesh = commands.add_parser("export-mesh",
+                               help="write the rebar as a triangle mesh labelled per face (PLY, GLB, OBJ)",
                                description="Each bar's nominal tube, in metres.  PLY: one mesh with the face "
                                            "properties bar_id and semantic (the role's class, as in the point "
                                            "labels), Z up.  GLB (Y up, as glTF requires) and OBJ (Z up): one "

@@ -18,6 +18,7 @@ would fit, since a wrong unit silently ruins every spacing and diameter.
 from __future__ import annotations
 
 import io
+import json
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ MAX_EXTENT_M = 100.0  # the spec's own limit on coordinates: no cage is larger
 MIN_EXTENT_M = 0.02  # smaller than one bar's diameter across: not a scan of rebar
 PLAUSIBLE_EXTENT_M = (0.2, 30.0)  # a unit is suggested when it brings the extent into this range
 TYPICAL_EXTENT_M = 2.0  # a slab panel, a column cage: units are suggested nearest this first
-DEFAULT_SAMPLE_MM = 1.5  # the spacing of the true-surface samples the labels are computed on
+DEFAULT_SAMPLE_MM = 1.5  # as a sample's gt_points.ply (pipeline/sample.py GT_SPACING_M): one point per 1.5 x 1.5 mm
 MAX_SAMPLES = 20_000_000  # 0.5 GB of float64 points
 # EPSG unit codes of the GeoTIFF keys ProjLinearUnits (3076) and VerticalUnits (4099), in metres.
 EPSG_UNITS = {9001: ("m", 1.0), 9002: ("ft", 0.3048), 9003: ("US survey ft", 1200 / 3937)}
@@ -180,14 +181,14 @@ def _read_list(path: Path, sample_mm: float, field_name: str) -> tuple[Scan, _Un
 def _list_preamble(raw: bytes, path: Path) -> tuple[int, int | None, str | None]:
     """Lines to skip (a PTS count, a line of column names), the count a PTS declares, and the delimiter."""
     lines = raw[:1 << 16].decode("utf-8", "replace").splitlines()
-    first = next((n for n, line in enumerate(lines) if line.strip() and not line.lstrip().startswith(("#", "//"))), None)
-    if first is None:
+    data = [n for n, line in enumerate(lines) if line.strip() and not line.lstrip().startswith(("#", "//"))]
+    if not data:
         return 0, None, None
+    first = data[0]
     words = lines[first].replace(",", " ").split()
     declared = int(words[0]) if path.suffix.lower() == ".pts" and len(words) == 1 and words[0].isdigit() else None
     skip = first + 1 if declared is not None or not all(_is_number(w) for w in words[:3]) else 0
-    data_line = next((line for line in lines[skip:] if line.strip() and not line.lstrip().startswith(("#", "//"))),
-                     lines[first])
+    data_line = lines[next((n for n in data if n >= skip), first)]
     return skip, declared, "," if "," in data_line else None
 
 
@@ -255,9 +256,11 @@ def _unit_name(horizontal: str, vertical: str) -> str:
 def _read_mesh(path: Path, sample_mm: float, field_name: str) -> tuple[Scan, _Unit | None]:
     import trimesh  # half a second to import: only when a mesh is read
 
-    _check_declared_size(path, field_name)
+    _check_container(path, field_name)
     try:  # trimesh's parse of the user's file: these are the errors its loaders raise on a damaged one
         loaded = trimesh.load(path, process=False)
+    except FileNotFoundError as exc:  # the file itself exists: a glTF or OBJ names a buffer or texture that does not
+        raise UserError(f"'{path}' refers to '{exc}', which is not beside it", field=field_name) from None
     except (ValueError, KeyError, IndexError, TypeError, UnicodeDecodeError) as exc:
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise UserError(f"'{path}' cannot be read as {path.suffix[1:].upper()} ({reason})", field=field_name) from None
@@ -282,8 +285,15 @@ def sample_surface(mesh, sample_mm: float) -> np.ndarray:
     return np.asarray(points, dtype=float)
 
 
-def _check_declared_size(path: Path, field_name: str) -> None:
-    """A binary STL or a GLB shorter than its own header says is truncated (trimesh reads a short STL as empty)."""
+def _check_container(path: Path, field_name: str) -> None:
+    """What trimesh would say vaguely or not at all: a glTF that is no JSON, a binary STL or a GLB shorter than
+    its own header says (trimesh reads a short STL as empty)."""
+    if path.suffix.lower() == ".gltf":
+        try:  # the standard library's parse of the user's file: its errors are that file's damage
+            json.loads(path.read_bytes())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise UserError(f"'{path}' is not glTF JSON ({exc})", field=field_name) from None
+        return
     size = path.stat().st_size
     with open(path, "rb") as f:
         head = f.read(84)

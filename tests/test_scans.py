@@ -210,9 +210,31 @@ def test_a_truncated_file_of_each_binary_or_counted_format_is_said_to_be(tmp_pat
     assert "\n" not in str(error.value)
 
 
+GLTF_WITH_A_MISSING_BUFFER = json.dumps({
+    "asset": {"version": "2.0"}, "buffers": [{"uri": "missing.bin", "byteLength": 36}],
+    "bufferViews": [{"buffer": 0, "byteLength": 36}],
+    "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}],
+    "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}], "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}]})
+
+
+@pytest.mark.parametrize("name, text, message", [
+    ("buffer.gltf", GLTF_WITH_A_MISSING_BUFFER, "refers to 'missing.bin', which is not beside it"),
+    ("cut.gltf", '{"asset": ', "is not glTF JSON (Expecting value: line 1 column 11"),
+    ("faces.obj", "v 0 0 0\nv 1 0 0\nf 1 2 3\n", "cannot be read as OBJ (index 2 is out of bounds"),
+    ("faces.off", "OFF\n3 1 0\n0 0 0\n1 1 1\n", "cannot be read as OFF (cannot reshape"),
+])
+def test_a_damaged_mesh_file_is_one_line_naming_it(tmp_path, name, text, message):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(UserError) as error:
+        scans.read_scan(path)
+    assert str(error.value).startswith(f"--scan: '{path}' ") and message in str(error.value)
+
+
 @pytest.mark.parametrize("header, message", [
     (b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\n", "has no end_header line"),
-    (b"ply\nformat binary_middle_endian 1.0\nend_header\n", "is not a format; allowed: binary_little_endian, binary_big_endian, ascii"),
+    (b"ply\nformat binary_middle_endian 1.0\nend_header\n",
+     "is not a format; allowed: binary_little_endian, binary_big_endian, ascii"),
     (b"ply\nformat ascii 1.0\nelement vertex two\nend_header\n", "is not 'element NAME COUNT'"),
     (b"ply\nformat ascii 1.0\nproperty float x\nend_header\n", "comes before any element"),
     (b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float128 x\nend_header\n", "is not 'property TYPE NAME'"),
@@ -312,8 +334,9 @@ def _geokeys(linear: int, vertical: int | None = None) -> GeoKeyDirectoryVlr:
 
 
 US_FOOT = 1200 / 3937
-NY_STATE_PLANE = ('PROJCS["NAD83 / New York Long Island (ftUS)",GEOGCS["NAD83",DATUM["North_American_Datum_1983",'
-                  'SPHEROID["GRS 1980",6378137,298.257222101]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],'
+NY_STATE_PLANE = ('PROJCS["NAD83 / New York Long Island (ftUS)",GEOGCS["NAD83",'
+                  'DATUM["North_American_Datum_1983",SPHEROID["GRS 1980",6378137,298.257222101]],'
+                  'PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],'
                   'PROJECTION["Lambert_Conformal_Conic_2SP"],UNIT["US survey foot",0.3048006096012192]]')
 
 
