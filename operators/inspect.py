@@ -23,7 +23,14 @@ def inspect_command(settings, progress_file: Path) -> list[str]:
             "--scan", bpy.path.abspath(settings.scan_path), "--out", bpy.path.abspath(settings.report_dir),
             "--spacing-tolerance-mm", str(settings.spacing_tolerance_mm),
             "--spacing-tolerance-ratio", str(settings.spacing_tolerance_ratio),
-            "--tie-tolerance-share", str(settings.tie_tolerance_share), "--progress-file", str(progress_file)]
+            "--tie-tolerance-share", str(settings.tie_tolerance_share), "--progress-file", str(progress_file),
+            *scan_options(settings)]
+
+
+def scan_options(settings) -> list[str]:
+    """``--units`` and ``--up`` where the panel overrides what the scan file says."""
+    return [arg for flag, value in (("--units", settings.scan_units), ("--up", settings.scan_up))
+            if value != "file" for arg in (flag, value)]
 
 
 class REBAR_OT_inspect_scan(BackgroundOperator, stage="inspect"):
@@ -42,5 +49,6 @@ class REBAR_OT_inspect_scan(BackgroundOperator, stage="inspect"):
 
     def finished(self, context) -> str:
         settings = context.scene.rebar_synth.inspect
-        issues = show_report(Path(bpy.path.abspath(settings.report_dir)), Path(bpy.path.abspath(settings.scan_path)))
+        issues = show_report(Path(bpy.path.abspath(settings.report_dir)), Path(bpy.path.abspath(settings.scan_path)),
+                             *(None if value == "file" else value for value in (settings.scan_units, settings.scan_up)))
         return f"{issues} issue{'s' if issues != 1 else ''}; see report.json and plan.png"

@@ -8,7 +8,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from ..formats import ply
+from ..formats import scans
 
 OBJECT_NAME = "Rebar Inspection"
 MAX_POINTS = 300_000  # a viewport cloud: enough to read every bar, light enough to orbit
@@ -17,10 +17,11 @@ STATUS_COLOURS = np.array([[0.55, 0.55, 0.55, 1], [0.1, 0.75, 0.2, 1], [0.9, 0.1
                           dtype=np.float32)
 
 
-def show_report(report_dir: Path, scan: Path) -> int:
-    """Show the scan coloured by the report in ``report_dir``; returns its number of issues."""
+def show_report(report_dir: Path, scan: Path, units: str | None = None, up: str | None = None) -> int:
+    """Show the scan coloured by the report in ``report_dir``; returns its number of issues.  The scan is
+    read as the inspect command read it (the same units and up axis), so its points and statuses align."""
     report = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
-    points = ply.read_xyz(scan / "points.ply" if scan.is_dir() else scan)
+    points = scans.read_scan(scan / "points.ply" if scan.is_dir() else scan, units, up).points
     status = np.load(report_dir / "point_status.npy")
     if report["registration"].get("registered"):
         matrix = np.asarray(report["registration"]["scan_to_design"])
