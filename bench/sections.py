@@ -62,13 +62,19 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores{memory}, {platform.system()} {platform.release()}, Python {platform.python_version()}"
 
 
+# What the benchmarks themselves write: a change there is their output, not a change to the code measured.
+BENCH_OUTPUTS = ("BENCHMARKS.md", "benchmarks")
+
+
 def commit(repository: Path = REPOSITORY) -> str:
-    """``git rev-parse --short HEAD``, with ``+dirty`` when the working tree differs from it."""
+    """``git rev-parse --short HEAD``, with ``+dirty`` when the code differs from it (the benchmarks'
+    own outputs aside: the second suite of a run would otherwise call the first one's report dirt)."""
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repository, capture_output=True,
                               text=True, check=True).stdout.strip()
-        changes = subprocess.run(["git", "status", "--porcelain"], cwd=repository, capture_output=True, text=True,
-                                 check=True).stdout.strip()
+        excluded = [f":(exclude){path}" for path in BENCH_OUTPUTS]
+        changes = subprocess.run(["git", "status", "--porcelain", "--", ".", *excluded], cwd=repository,
+                                 capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return head + ("+dirty" if changes else "")

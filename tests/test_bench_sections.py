@@ -25,6 +25,10 @@ def test_the_commit_is_heads_short_hash_and_dirty_when_the_tree_differs(tmp_path
     _git(tmp_path, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "a")
     head = _git(tmp_path, "rev-parse", "--short", "HEAD")
     assert sections.commit(tmp_path) == head
+    (tmp_path / "BENCHMARKS.md").write_text("a report\n")  # the benchmarks' own output is not dirt
+    (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "sweep_views.csv").write_text("value\n")
+    assert sections.commit(tmp_path) == head
     (tmp_path / "a.txt").write_text("b\n")
     assert sections.commit(tmp_path) == head + "+dirty"
 
