@@ -15,6 +15,14 @@ from pathlib import Path
 from conftest import REPO
 
 PACKAGE = "rebar_synth"
+# A child's code: import every module named on its command line, print those that failed as JSON.
+IMPORT_EACH = ("import importlib, json, sys\nfailed = {}\n"
+               "for name in sys.argv[1:]:\n"
+               "    try:\n"
+               f"        importlib.import_module('{PACKAGE}.' + name)\n"
+               "    except Exception as exc:\n"
+               "        failed[name] = f'{type(exc).__name__}: {exc}'\n"
+               "print(json.dumps(failed))\n")
 DOMAIN_LAYERS = ("common", "model", "truth", "formats", "capture", "recon", "inspection", "pipeline", "cli")
 BLENDER_LAYERS = ("nodes", "scene", "operators", "panels")  # the bpy side, each above the domain
 # Only these need bpy by design: the Blender side, the properties, and the build benchmark that
@@ -81,16 +89,9 @@ def _graph() -> tuple[list[str], dict[str, list[tuple[str, bool, int]]]]:
 def test_every_bpy_free_module_imports_where_bpy_cannot_be_imported():
     modules = [m for m in package_modules() if m and m not in NOT_IMPORTABLE
                and not any(m == n or m.startswith(n + ".") for n in NEEDS_BPY)]
-    code = ("import importlib, json, sys\n"
+    code = ("import sys\n"
             f"for name in {BPY_MODULES!r}:\n"
-            "    sys.modules[name] = None  # import bpy now raises ImportError\n"
-            "failed = {}\n"
-            "for name in sys.argv[1:]:\n"
-            "    try:\n"
-            f"        importlib.import_module('{PACKAGE}.' + name)\n"
-            "    except Exception as exc:\n"
-            "        failed[name] = f'{type(exc).__name__}: {exc}'\n"
-            "print(json.dumps(failed))\n")
+            "    sys.modules[name] = None  # import bpy now raises ImportError\n" + IMPORT_EACH)
     result = subprocess.run([sys.executable, "-c", code, *modules], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout.splitlines()[-1]) == {}

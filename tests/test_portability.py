@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from conftest import REPO
-from test_layering import NOT_IMPORTABLE, PACKAGE, package_modules
+from test_layering import IMPORT_EACH, NOT_IMPORTABLE, PACKAGE, package_modules
 
 WITHOUT_RESOURCE = "import sys\nsys.modules['resource'] = None  # as on Windows: import resource raises ImportError\n"
 
@@ -57,14 +57,7 @@ def test_every_parser_is_built_and_every_subcommand_help_runs_without_resource()
 
 def test_every_module_of_the_package_imports_without_resource():
     modules = [m for m in package_modules() if m and m not in NOT_IMPORTABLE]
-    code = ("import importlib, json\nfailed = {}\n"
-            "for name in sys.argv[1:]:\n"
-            "    try:\n"
-            f"        importlib.import_module('{PACKAGE}.' + name)\n"
-            "    except Exception as exc:\n"
-            "        failed[name] = f'{type(exc).__name__}: {exc}'\n"
-            "print(json.dumps(failed))\n")
-    result = _run(code, *modules)
+    result = _run(IMPORT_EACH, *modules)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout.splitlines()[-1]) == {}
     assert len(modules) > 60  # every folder's modules, the Blender side included
