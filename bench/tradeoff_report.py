@@ -1,4 +1,4 @@
-"""The trade-off report: Pareto fronts, recommendations and tradeoffs.md from the suite's rows (tradeoffs.py).
+"""The trade-off report: Pareto fronts, recommendations and tradeoffs.md from the suite's rows (bench/tradeoffs.py).
 
 Tables print CSV cells verbatim and name their row in the first column, so every number can be
 found in runs.csv, inspection.csv or lod.csv.  Every sentence is computed from the rows.

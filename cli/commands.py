@@ -111,6 +111,10 @@ CLOUD_PREDICTIONS = (".ply", ".las", ".laz")  # clouds that carry named per-poin
 
 def cmd_evaluate(args) -> int:
     data = ply.read(_points_file(args.sample, "--sample"), "--sample")
+    missing = [name for name in ("instance", "semantic") if name not in (data.dtype.names or ())]
+    if missing:
+        raise UserError(f"'{args.sample}' has no {' or '.join(missing)} property; allowed: a labelled cloud, "
+                        "as a sample's points.ply", field="--sample")
     prediction, carried = _prediction(args, data)
     result = instance_metrics.evaluate(data["instance"], data["semantic"], prediction,
                                        instance_metrics.PRODUCT_CLASSES, min_region_size=args.min_region_size)
@@ -127,7 +131,7 @@ def _prediction(args, data: np.ndarray) -> tuple[instance_metrics.Prediction, st
     """The prediction over the sample's points, and a note on how it got there when made on another cloud."""
     is_cloud = args.pred.suffix.lower() in CLOUD_PREDICTIONS
     if args.scan is None and not is_cloud:
-        return instance_metrics.load_prediction(args.pred, len(data)), ""
+        return instance_metrics.load_prediction(args.pred, len(data), args.label_offset), ""
     if args.scan is not None and is_cloud:
         raise UserError(f"'{args.pred}' is a labelled cloud, its own scan; allowed: --scan only with a .npy, .txt "
                         "or .npz prediction", field="--scan")
@@ -135,7 +139,7 @@ def _prediction(args, data: np.ndarray) -> tuple[instance_metrics.Prediction, st
         raise UserError(f"{args.match_mm!r} is not a distance; allowed: a distance > 0 mm", field="--match-mm")
     scan = _read_scan(args.scan, args, "--scan") if args.scan else _read_scan(args.pred, args, "--pred")
     on_scan = (_cloud_prediction(scan, args.pred) if is_cloud
-               else instance_metrics.load_prediction(args.pred, len(scan.points)))
+               else instance_metrics.load_prediction(args.pred, len(scan.points), args.label_offset))
     nearest = scans.nearest_within(scan.points, ply.xyz_of(data), args.match_mm / 1000.0)
     missed = int((nearest < 0).sum())
     note = (f" (carried from {len(scan.points):,} scan points to the sample's {len(data):,}; {missed:,} had none "

@@ -14,6 +14,7 @@ from ..capture.render_presets import NAMES as RENDER_PRESETS
 from ..common.errors import UserError
 from ..formats import scans
 from ..formats.mesh_export import SUFFIXES as MESH_EXPORT_SUFFIXES
+from ..formats.oneformer3d import REBAR_CLASS_IDS
 from ..model import defects, layouts, spec as spec_mod
 from ..model.appearance import hdri_files
 from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
@@ -143,6 +144,9 @@ def _inspect_commands(commands) -> None:
                          "prediction (default 10)")
     ev.add_argument("--out", type=Path, help="write the full metrics here as JSON")
     ev.add_argument("--min-region-size", type=int, default=100, help="ignore smaller true instances (ScanNet: 100)")
+    ev.add_argument("--label-offset", type=int, default=REBAR_CLASS_IDS[0],
+                    help="added to a OneFormer3D .npz's 0-based instance labels to make class ids (default "
+                         f"{REBAR_CLASS_IDS[0]}: a model trained on this project's infos, classes main..chair)")
     _scan_arguments(ev, "--scan or a cloud --pred")
 
     seg = commands.add_parser("segment", help="baseline instance segmentation of a sample's points (CPU, no training)",

@@ -36,9 +36,10 @@ def metainfo() -> dict:
 def write_sample(out: Path, name: str, data: np.ndarray) -> dict:
     """Write one sample's three ``.bin`` files from its labelled points; returns its infos entry."""
     xyzrgb = np.stack([data[k].astype(np.float32) for k in ("x", "y", "z", "red", "green", "blue")], axis=1)
-    xyzrgb.tofile(out / "points" / f"{name}.bin")
-    data["instance"].astype(np.int64).tofile(out / "instance_mask" / f"{name}.bin")
-    data["semantic"].astype(np.int64).tofile(out / "semantic_mask" / f"{name}.bin")
+    for folder, array in (("points", xyzrgb), ("instance_mask", data["instance"].astype(np.int64)),
+                          ("semantic_mask", data["semantic"].astype(np.int64))):
+        with staged_file(out / folder / f"{name}.bin") as temporary:
+            array.tofile(temporary)
     return {"sample_idx": name, "lidar_points": {"num_pts_feats": 6, "lidar_path": f"{name}.bin"},
             "pts_instance_mask_path": f"{name}.bin", "pts_semantic_mask_path": f"{name}.bin",
             "instances": instances(xyzrgb[:, :3], data["instance"], data["semantic"])}

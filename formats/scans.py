@@ -77,7 +77,8 @@ def read_scan(path: Path, units: str | None = None, up: str | None = None,
     suffix = path.suffix.lower()
     _check_options(units, up, sample_mm)
     _check_file(path, suffix, field_name)
-    scan, file_unit = _READERS[suffix](path, sample_mm, field_name)
+    # A mesh is sampled in its own coordinates: the spacing in the file's unit where --units gives it.
+    scan, file_unit = _READERS[suffix](path, sample_mm / UNITS[units] if units else sample_mm, field_name)
     _check_points(scan.points, path, field_name)
     unit = _Unit(units, UNITS[units], UNITS[units]) if units else file_unit or _Unit("m", 1.0, 1.0)
     points = to_z_up(scan.points * unit.scale(), up or ("y" if suffix in Y_UP_SUFFIXES else "z"))
@@ -278,7 +279,7 @@ def sample_surface(mesh, sample_mm: float) -> np.ndarray:
 
     count = max(1, int(np.ceil(mesh.area / (sample_mm / 1000.0) ** 2)))
     if count > MAX_SAMPLES:
-        raise UserError(f"sampling {mesh.area:,.1f} m2 every {sample_mm} mm gives {count:,} points; allowed: at most "
+        raise UserError(f"sampling the mesh at this --sample-mm gives {count:,} points; allowed: at most "
                         f"{MAX_SAMPLES:,} (raise --sample-mm, or give --units if the mesh is not in metres)",
                         field="--sample-mm")
     points, _ = trimesh.sample.sample_surface(mesh, count, seed=0)

@@ -136,7 +136,11 @@ class BackgroundOperator(OfStage, ModalOrWait, bpy.types.Operator):
         except UserError as exc:
             shutil.rmtree(folder)
             return report_error(self, settings, str(exc))
-        self.child = _RUNNING[self.stage] = Child.start(command, folder)
+        try:
+            self.child = _RUNNING[self.stage] = Child.start(command, folder)
+        except OSError as exc:  # the worker's interpreter or Blender binary cannot be started
+            shutil.rmtree(folder)
+            return report_error(self, settings, f"cannot start '{command[0]}' ({exc.strerror or exc})")
         settings.status = "starting"
         if self.wait:
             self._wait()

@@ -32,6 +32,7 @@ import numpy as np
 import scipy
 
 from ..capture import cameras as cam, camera_files, render_presets
+from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
 from ..capture.depth_model import NOISELESS, DepthErrorModel, merge, view_points, voxel_keys
 from ..common.errors import ReconstructionFailed, UserError
 from ..common.memory import peak_rss_mb
@@ -164,9 +165,6 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
     wanted = options.apriltag_mm or (DEFAULT_APRILTAG_MM if options.photogrammetry.pose_source == "apriltag" else None)
     if wanted is None or any(m["type"] == "apriltag" for m in spec["markers"]):
         return
-    # Deferred: capture.apriltag loads scipy.optimize, which only a sample with a tag needs.
-    from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
-
     size = wanted / 1000
     low, high = cam.bar_bounds(bar_models(spec))
     centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - texture_side_m(size, CARD_QUIET_ZONE_CELLS) / 2,
@@ -305,7 +303,7 @@ def _write_masks(spec, data, stage_dir, names, intrinsics):
     role_of = {bar["id"]: bar["role"] for bar in spec["bars"]}
     (stage_dir / "masks").mkdir()
 
-    def one_view(k):  # OpenCV's PNG writer and contours release the GIL: views run side by side
+    def one_view(k):  # OpenCV's PNG writer and pycocotools' encoder release the GIL: views run side by side
         mask_name = f"masks/{Path(names[k]).stem}.png"
         cv2.imwrite(str(stage_dir / mask_name), data[k].instance.astype(np.uint16))
         image = {"id": k + 1, "file_name": names[k], "width": intrinsics.width, "height": intrinsics.height,
@@ -383,7 +381,7 @@ def _colors_at(images, k, pixels, spec, instance):
 
 
 def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
-    """SfM + MVS on the renders, in the true frame (see photogrammetry.py); per-stage times join the sample's."""
+    """SfM + MVS on the renders, in the true frame (see recon/photogrammetry.py); per-stage times join the sample's."""
     markers = [m for m in spec.get("markers", []) if m.get("type") == "apriltag"]
     result = photogrammetry.reconstruct(
         capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics, poses,

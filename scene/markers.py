@@ -1,8 +1,8 @@
 """Calibration targets in the scene: AprilTags (36h11) as textured cards.
 
-The card's texture is core/apriltag.tag_image, mapped so that image-right
+The card's texture is capture/apriltag.tag_image, mapped so that image-right
 and image-up run along apriltag.tag_frame's first two columns: the same
-layout core/apriltag.tag_corners_world assumes, so the corners the detector
+layout capture/apriltag.tag_corners_world assumes, so the corners the detector
 finds are the corners the spec says.  Nearest-pixel sampling keeps the cells'
 edges sharp at any distance.
 """

@@ -303,6 +303,17 @@ def test_a_mesh_becomes_points_on_its_surface_at_the_density_asked(tmp_path, suf
     assert nearest.mean() * 1000 == pytest.approx(sample_mm / 2, rel=0.01)
 
 
+def test_a_mesh_in_millimetres_is_sampled_at_the_spacing_asked_in_millimetres(tmp_path):
+    """--sample-mm is a real spacing: a mesh in mm with --units mm gives the points of the same mesh in m."""
+    cylinder = trimesh.creation.cylinder(radius=CYLINDER_R, height=CYLINDER_H, sections=SIDES)
+    cylinder.export(tmp_path / "m.stl")
+    cylinder.copy().apply_scale(1000.0).export(tmp_path / "mm.stl")
+    in_m = scans.read_scan(tmp_path / "m.stl", sample_mm=2.0).points
+    in_mm = scans.read_scan(tmp_path / "mm.stl", units="mm", sample_mm=2.0).points
+    assert abs(len(in_mm) - len(in_m)) <= 1  # float32 vertices change the area a little
+    assert np.abs(in_mm.max(axis=0) - in_m.max(axis=0)).max() < 1e-3  # and both are in metres
+
+
 def test_a_mesh_is_sampled_the_same_every_time(tmp_path):
     path = tmp_path / "ball.stl"
     trimesh.creation.icosphere(subdivisions=2, radius=0.1).export(path)

@@ -38,7 +38,7 @@ MIN_BAR_POINTS = 10
 
 
 def seen_bars(visible_bar: np.ndarray) -> list[int]:
-    """The bars whose visible surface (bar id per point of quality.visible_surface) is large enough to count."""
+    """The bars whose visible surface (bar id per point of pipeline/sample.py's visible_surface) is large enough to count."""
     ids, counts = np.unique(np.asarray(visible_bar)[np.asarray(visible_bar) > 0], return_counts=True)
     return sorted(int(i) for i, n in zip(ids, counts) if n >= MIN_SEEN_POINTS)
 
