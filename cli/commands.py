@@ -92,25 +92,16 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _points_file(path: Path, field: str) -> Path:
-    """A sample folder's points.ply, or the file itself."""
-    file = path / "points.ply" if path.is_dir() else path
-    if path.is_dir() and not file.is_file():
-        raise UserError(f"'{path}' holds no points.ply; allowed: a sample folder with points.ply (a failed sample "
-                        "has none) or a scan file", field=field)
-    return file
-
-
 def _read_scan(path: Path, args, field: str) -> scans.Scan:
     """A sample folder's points or any scan file, as metric Z-up points (--units, --up, --sample-mm)."""
-    return scans.read_scan(_points_file(path, field), args.units, args.up, args.sample_mm, field)
+    return scans.read_scan(scans.points_file(path, field), args.units, args.up, args.sample_mm, field)
 
 
 CLOUD_PREDICTIONS = (".ply", ".las", ".laz")  # clouds that carry named per-point fields
 
 
 def cmd_evaluate(args) -> int:
-    data = ply.read(_points_file(args.sample, "--sample"), "--sample")
+    data = ply.read(scans.points_file(args.sample, "--sample"), "--sample")
     missing = [name for name in ("instance", "semantic") if name not in (data.dtype.names or ())]
     if missing:
         raise UserError(f"'{args.sample}' has no {' or '.join(missing)} property; allowed: a labelled cloud, "

@@ -70,6 +70,15 @@ class _Unit:
         return np.array([self.horizontal_m, self.horizontal_m, self.vertical_m])
 
 
+def points_file(path: Path, field: str = "--scan") -> Path:
+    """A sample folder's points.ply, or the file itself."""
+    file = path / "points.ply" if path.is_dir() else path
+    if path.is_dir() and not file.is_file():
+        raise UserError(f"'{path}' holds no points.ply; allowed: a sample folder with points.ply (a failed sample "
+                        "has none) or a scan file", field=field)
+    return file
+
+
 def read_scan(path: Path, units: str | None = None, up: str | None = None,
               sample_mm: float = DEFAULT_SAMPLE_MM, field_name: str = "--scan") -> Scan:
     """Read any supported scan file as metric Z-up points, or raise a UserError naming the file."""

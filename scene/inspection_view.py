@@ -21,7 +21,7 @@ def show_report(report_dir: Path, scan: Path, units: str | None = None, up: str 
     """Show the scan coloured by the report in ``report_dir``; returns its number of issues.  The scan is
     read as the inspect command read it (the same units and up axis), so its points and statuses align."""
     report = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
-    points = scans.read_scan(scan / "points.ply" if scan.is_dir() else scan, units, up).points
+    points = scans.read_scan(scans.points_file(scan), units, up).points
     status = np.load(report_dir / "point_status.npy")
     if report["registration"].get("registered"):
         matrix = np.asarray(report["registration"]["scan_to_design"])
