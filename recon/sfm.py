@@ -1,13 +1,17 @@
-"""Structure from motion with pycolmap on rendered images, with the intrinsics kept fixed.
+"""Structure from motion with pycolmap, on renders (intrinsics known) or a user's photographs.
 
-The renders come from known pinhole cameras, so the camera model is PINHOLE
-with the true fx, fy, cx, cy and bundle adjustment never refines them: what
-SfM has to find is the poses, as with a calibrated phone.  Matching follows
-the capture: sequential for a walk (neighbours in time are neighbours in
-space), exhaustive while the pair count is affordable, spatial (with the
-capture's camera positions as priors, as a phone's AR tracking gives them)
-beyond.  ``known`` skips pose estimation and triangulates matched features
-with the exact poses, which separates MVS error from pose error.
+Cameras come as ``CameraGroup``s: the images one physical camera took, its COLMAP model and
+starting parameters, and whether bundle adjustment refines them.  Renders are one PINHOLE group
+with the true fx, fy, cx, cy, held fixed: what SfM has to find is the poses, as with a calibrated
+phone.  A user's photographs are one group per camera (EXIF make, model, size and focal length),
+SIMPLE_RADIAL or OPENCV from the EXIF focal length, refined.
+
+Matching (``SfmOptions.matcher``: exhaustive, sequential or spatial; ``choose_matcher`` for auto)
+follows the capture: sequential when the images are in capture order (a walk, or photographs
+sorted by EXIF time: neighbours in time are neighbours in space) and too many for exhaustive,
+exhaustive while the pair count is affordable, spatial (with camera positions as priors, as a
+phone's AR tracking gives them) beyond.  ``known`` skips pose estimation and triangulates matched
+features with the exact poses, which separates MVS error from pose error.
 """
 
 from __future__ import annotations
@@ -25,6 +29,8 @@ from ..capture.cameras import Intrinsics
 from ..common.errors import UserError
 
 MATCHERS = ("auto", "exhaustive", "sequential", "spatial")
+CAMERA_MODELS = ("PINHOLE", "SIMPLE_RADIAL", "OPENCV")
+TIME_ORDERED = ("walk", "time")  # captures whose image order is the order they were taken in
 MAPPERS = ("incremental", "global")
 TAKES_CANCELLATION_TOKEN = {"extract_features", "match_exhaustive", "match_sequential", "match_spatial",
                             "incremental_mapping", "triangulate_points", "undistort_images", "patch_match_stereo",
@@ -38,10 +44,14 @@ class SfmOptions:
     mapper: str = "incremental"
     max_features: int = 8192
     seed: int = 0
+    sequential_overlap: int = 10  # sequential matching: each image against this many next ones
 
     def check(self) -> "SfmOptions":
         if self.matcher not in MATCHERS:
             raise UserError(f"{self.matcher!r} is not a matcher; allowed: {', '.join(MATCHERS)}", field="--matcher")
+        if not 1 <= self.sequential_overlap <= 1000:
+            raise UserError(f"{self.sequential_overlap!r} is not allowed; allowed: 1 to 1000",
+                            field="--sequential-overlap")
         if self.mapper not in MAPPERS:
             raise UserError(f"{self.mapper!r} is not a mapper; allowed: {', '.join(MAPPERS)}", field="--mapper")
         return self
@@ -72,12 +82,39 @@ class SfmResult:
                 "seconds": self.seconds}
 
 
-def choose_matcher(requested: str, views: int, sampler: str) -> str:
+@dataclass(frozen=True)
+class CameraGroup:
+    """The images one camera took, its COLMAP model and parameters (COLMAP's order), refined or held."""
+
+    names: tuple
+    model: str = "PINHOLE"
+    params: tuple = ()
+    refine: bool = False
+
+    @classmethod
+    def pinhole(cls, names, intrinsics: Intrinsics) -> "CameraGroup":
+        return cls(tuple(names), "PINHOLE", (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy), False)
+
+    def check(self) -> "CameraGroup":
+        if self.model not in CAMERA_MODELS:
+            raise UserError(f"{self.model!r} is not a camera model; allowed: {', '.join(CAMERA_MODELS)}",
+                            field="--camera-model")
+        return self
+
+
+def choose_matcher(requested: str, views: int, capture_order: str, has_priors: bool = True) -> str:
+    """``requested`` unless auto.  Auto: sequential for a walk; exhaustive up to EXHAUSTIVE_MAX_VIEWS;
+    beyond, sequential when the order is the capture's (``capture_order`` in TIME_ORDERED), else spatial
+    with position priors, else exhaustive (slow, but nothing else pairs unordered unposed images)."""
     if requested != "auto":
         return requested
-    if sampler == "walk":
+    if capture_order == "walk":
         return "sequential"
-    return "exhaustive" if views <= EXHAUSTIVE_MAX_VIEWS else "spatial"
+    if views <= EXHAUSTIVE_MAX_VIEWS:
+        return "exhaustive"
+    if capture_order in TIME_ORDERED:
+        return "sequential"
+    return "spatial" if has_priors else "exhaustive"
 
 
 def device():
@@ -94,34 +131,61 @@ def quiet_logs() -> None:
     pycolmap.logging.minloglevel = 1
 
 
-def extract_and_match(database: Path, image_dir: Path, names: list[str], intrinsics: Intrinsics, matcher: str,
+def extract_and_match(database: Path, image_dir: Path, names: list[str], cameras, matcher: str,
                       options: SfmOptions, centres: np.ndarray | None, seconds: dict) -> None:
+    """SIFT features of every image (``cameras``: an Intrinsics for all, or CameraGroups), then matching."""
+    groups = _groups(names, cameras)
+    start = time.perf_counter()
+    for group in groups:
+        extract_features(database, image_dir, group, options)
+    seconds["features"] = round(time.perf_counter() - start, 3)
+    start = time.perf_counter()
+    match_features(database, names, matcher, options, centres)
+    seconds["matching"] = round(time.perf_counter() - start, 3)
+
+
+def _groups(names: list[str], cameras) -> list[CameraGroup]:
+    if isinstance(cameras, Intrinsics):
+        return [CameraGroup.pinhole(names, cameras)]
+    return [group.check() for group in cameras]
+
+
+def extract_features(database: Path, image_dir: Path, group: CameraGroup, options: SfmOptions) -> None:
+    """One camera's images into the database; each call adds one camera (CameraMode.SINGLE)."""
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     quiet_logs()
-    reader = pycolmap.ImageReaderOptions(
-        camera_model="PINHOLE", camera_params=f"{intrinsics.fx},{intrinsics.fy},{intrinsics.cx},{intrinsics.cy}")
+    reader = pycolmap.ImageReaderOptions(camera_model=group.model,
+                                         camera_params=",".join(f"{p:.9g}" for p in group.params))
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.sift.max_num_features = options.max_features
     extraction.num_threads = os.cpu_count() or 1  # said outright: "all threads" (-1) logs a memory warning
-    start = time.perf_counter()
-    cancellable(pycolmap.extract_features, database, image_dir, image_names=names,
+    cancellable(pycolmap.extract_features, database, image_dir, image_names=list(group.names),
                 camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction,
                 device=device())
-    seconds["features"] = round(time.perf_counter() - start, 3)
+
+
+def match_features(database: Path, names: list[str], matcher: str, options: SfmOptions,
+                   centres: np.ndarray | None = None) -> None:
+    """Pairs by ``matcher`` (exhaustive, sequential in database order, spatial from ``centres``), verified."""
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
+
     if matcher == "spatial":
+        if centres is None:
+            raise UserError("spatial matching needs camera positions; allowed here: exhaustive, sequential",
+                            field="--matcher")
         _write_position_priors(database, names, centres)
     verification = pycolmap.TwoViewGeometryOptions()
     verification.ransac.random_seed = options.seed
-    start = time.perf_counter()
     match = {"exhaustive": pycolmap.match_exhaustive, "sequential": pycolmap.match_sequential,
              "spatial": pycolmap.match_spatial}[matcher]
     pairing = {"exhaustive": pycolmap.ExhaustivePairingOptions, "sequential": pycolmap.SequentialPairingOptions,
                "spatial": pycolmap.SpatialPairingOptions}[matcher]()
     if matcher == "spatial":
         pairing.ignore_z = False  # the cameras circle a structure in 3D, not a flat aerial grid
+    if matcher == "sequential":
+        pairing.overlap = options.sequential_overlap
     cancellable(match, database, pairing_options=pairing, verification_options=verification, device=device())
-    seconds["matching"] = round(time.perf_counter() - start, 3)
 
 
 def _write_position_priors(database: Path, names: list[str], centres: np.ndarray) -> None:
@@ -139,21 +203,25 @@ def _write_position_priors(database: Path, names: list[str], centres: np.ndarray
         db.close()
 
 
-def run_sfm(image_dir: Path, names: list[str], intrinsics: Intrinsics, workdir: Path, sampler: str,
+def run_sfm(image_dir: Path, names: list[str], cameras, workdir: Path, capture_order: str,
             options: SfmOptions, centres: np.ndarray | None = None) -> SfmResult:
-    """Features, matching and mapping; the largest model is the result (None when there is none)."""
+    """Features, matching and mapping; the largest model is the result (None when there is none).
+
+    ``cameras``: an Intrinsics (one fixed pinhole camera) or CameraGroups; ``capture_order``: the
+    sampler's name, or "time" for photographs sorted by capture time (see choose_matcher)."""
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     options = options.check()
-    matcher = choose_matcher(options.matcher, len(names), sampler)
+    matcher = choose_matcher(options.matcher, len(names), capture_order, centres is not None)
     workdir.mkdir(parents=True, exist_ok=True)
     database = workdir / "database.db"
     seconds: dict = {}
-    extract_and_match(database, image_dir, names, intrinsics, matcher, options, centres, seconds)
+    extract_and_match(database, image_dir, names, cameras, matcher, options, centres, seconds)
     sparse = workdir / "sparse"
     sparse.mkdir(exist_ok=True)
     start = time.perf_counter()
-    models = _map(database, image_dir, sparse, options)
+    refine = any(group.refine for group in _groups(names, cameras))
+    models = _map(database, image_dir, sparse, options, refine)
     seconds["mapping"] = round(time.perf_counter() - start, 3)
     ranked = sorted(models.values(), key=lambda rec: rec.num_reg_images(), reverse=True)
     best = ranked[0] if ranked else None
@@ -163,18 +231,22 @@ def run_sfm(image_dir: Path, names: list[str], intrinsics: Intrinsics, workdir: 
                      options.mapper, "cuda" if pycolmap.has_cuda else "cpu", seconds)
 
 
-def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions) -> dict:
+def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions, refine: bool = False) -> dict:
+    """``refine``: focal length and distortion refined (EXIF gives only a start); the principal point
+    never is, as it is poorly determined and drifts on weak geometry."""
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     if options.mapper == "global":
         pipeline = pycolmap.GlobalPipelineOptions()
         pipeline.random_seed = options.seed
         adjustment = pipeline.mapper.bundle_adjustment
-        adjustment.refine_focal_length = adjustment.refine_principal_point = adjustment.refine_extra_params = False
+        adjustment.refine_focal_length = adjustment.refine_extra_params = refine
+        adjustment.refine_principal_point = False
         return cancellable(pycolmap.global_mapping, database, image_dir, sparse, options=pipeline)
     pipeline = pycolmap.IncrementalPipelineOptions()
     pipeline.random_seed = options.seed
-    pipeline.ba_refine_focal_length = pipeline.ba_refine_principal_point = pipeline.ba_refine_extra_params = False
+    pipeline.ba_refine_focal_length = pipeline.ba_refine_extra_params = refine
+    pipeline.ba_refine_principal_point = False
     return cancellable(pycolmap.incremental_mapping, database, image_dir, sparse, options=pipeline)
 
 
