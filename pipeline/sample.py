@@ -130,14 +130,18 @@ def capture_settings(spec: dict, options: SampleOptions) -> cam.CaptureSettings:
     return cam.CaptureSettings(sampler=options.sampler, views=options.views, distance_m=tuple(distance)).check()
 
 
-def prepare_spec(spec: dict, options: SampleOptions) -> dict:
-    """Record the capture in the spec, and let its GSD (nearest distance / focal) set the level of detail."""
+def prepare_spec(spec: dict, options: SampleOptions, intrinsics: cam.Intrinsics | None = None) -> dict:
+    """Record the capture in the spec, and let its GSD (nearest distance / focal) set the level of detail.
+    ``intrinsics``: cameras given by the caller (a Blender scene's), recorded as such."""
     settings = capture_settings(spec, options)
-    intrinsics = cam.phone_intrinsics(*options.resolution)
+    given = intrinsics is not None
+    intrinsics = intrinsics or cam.phone_intrinsics(*options.resolution)
     spec = json.loads(json.dumps(spec))
     spec["capture"] = {"sampler": settings.sampler, "views": settings.views, "distance_m": list(settings.distance_m),
                        "resolution": list(options.resolution), "preset": options.preset,
                        "intrinsics": intrinsics.to_dict(), "mode": options.mode}
+    if given:
+        spec["capture"]["cameras"] = "given"
     spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
     ribs = rib_tolerance(bar_models(spec), spec["geometry"]["level_of_detail"],
                          spec["geometry"]["target_gsd_mm"] / 1000)
@@ -173,10 +177,12 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
                             "center_m": [round(v, 6) for v in centre], "yaw_deg": 0.0})
 
 
-def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable[[str], None] | None = None) -> dict:
-    """Write one complete sample folder; returns its metrics."""
+def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable[[str], None] | None = None,
+               cameras: tuple[cam.Intrinsics, list[np.ndarray]] | None = None) -> dict:
+    """Write one complete sample folder; returns its metrics.  ``cameras`` (intrinsics, camera-to-world
+    OpenCV poses): views chosen elsewhere (a Blender scene's, pipeline/scene_export.py) instead of the sampler's."""
     options = options.check()
-    spec = prepare_spec(spec, options)
+    spec = prepare_spec(spec, options, cameras[0] if cameras else None)
     stages = _Stages(progress)
     with staged_folder(out) as stage_dir:
         (stage_dir / "spec.json").write_text(dumps(spec), encoding="utf-8")
@@ -184,10 +190,13 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             (stage_dir / "design.json").write_text(dumps(defects.design_of(spec)), encoding="utf-8")
         bars = bar_models(spec)
         distance = stages.run("ground_truth", BarDistance, bars)
-        intrinsics = cam.phone_intrinsics(*options.resolution)
-        views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, intrinsics,
-                           capture_settings(spec, options))
-        poses = [v["camera_to_world_opencv"] for v in views]
+        if cameras:
+            intrinsics, poses = cameras[0], [np.asarray(pose, dtype=float) for pose in cameras[1]]
+        else:
+            intrinsics = cam.phone_intrinsics(*options.resolution)
+            views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, intrinsics,
+                               capture_settings(spec, options))
+            poses = [v["camera_to_world_opencv"] for v in views]
         names = [f"images/{k:04d}{'.jpg' if options.image_format == 'jpeg' else '.png'}" for k in range(len(poses))]
         camera_files.write_cameras_json(stage_dir / "cameras.json", intrinsics, poses, names)
         camera_files.write_colmap_text(stage_dir / "colmap", intrinsics, poses, names)
