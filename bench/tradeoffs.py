@@ -21,12 +21,10 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..common.errors import UserError
 from ..formats.csv_table import write_rows
 from ..formats.staged import write_text
-from ..pipeline.runner import run_sample
+from ..pipeline.executors import ExecutorOptions, run_samples
 from . import tradeoff_charts, tradeoff_report
 from .sections import Stamp, stamp_now
 from .tradeoff_rows import inspection_rows, lod_rows, run_row
@@ -119,20 +117,22 @@ INSPECTION_COLUMNS = ("run", "noise_mm", "keep_share", "points", "diameter_hough
 LOD_COLUMNS = ("run", "level", "gsd_mm", "detail_chosen", "vertices", "build_cold_s", "build_warm_s")
 
 
-def run_suite(out: Path, size_name: str = "full", show_progress: bool = True, stamp: Stamp | None = None) -> dict:
+def run_suite(out: Path, size_name: str = "full", show_progress: bool = True, stamp: Stamp | None = None,
+              executor: ExecutorOptions | None = None) -> dict:
     """Run the grid into ``out`` (finished runs are reused) and write its CSVs, charts and report;
-    ``stamp``: what the report says measured it (default: this commit, today, this machine)."""
+    ``stamp``: what the report says measured it (default: this commit, today, this machine);
+    ``executor``: where the runs run (default: one at a time, here)."""
     if size_name not in SIZES:
         raise UserError(f"{size_name!r} is not a size; allowed: {', '.join(SIZES)}", field="--size")
     size = SIZES[size_name]
     stamp = stamp or stamp_now(f"python -m rebar_synth bench --suite tradeoffs --size {size_name}")
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(run, seed) for run in size.runs for seed in size.seeds]
-    rows = []
-    for run, seed in tqdm(jobs, desc="tradeoffs", unit="run", disable=None if show_progress else True):
-        folder = out / "runs" / run.id / f"{seed:06d}"
-        metrics = run_sample([*size.scene, *run.arguments(), "--seed", str(seed)], folder, reuse=True)
-        rows.append(run_row(run, seed, folder, metrics))
+    folders = [out / "runs" / run.id / f"{seed:06d}" for run, seed in jobs]
+    results = run_samples([([*size.scene, *run.arguments(), "--seed", str(seed)], folder)
+                           for (run, seed), folder in zip(jobs, folders)],
+                          executor or ExecutorOptions(), "tradeoffs", show_progress)
+    rows = [run_row(run, seed, folder, metrics) for (run, seed), folder, metrics in zip(jobs, folders, results)]
     exact = next(r for r in size.runs if r.mode == "mesh")
     inspection = inspection_rows(out / "runs" / exact.id / f"{size.seeds[0]:06d}", size, show_progress)
     lod = lod_rows(size, rows)

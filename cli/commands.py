@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from .parser import EXTENSION_DIR, forwarded_sample_arguments, make_spec_from_args, parse_params, sample_options
+from .parser import (EXTENSION_DIR, executor_options, forwarded_sample_arguments, make_spec_from_args, parse_params,
+                     sample_options)
 from ..common.errors import UserError
 from ..formats import mesh_export, ply, scans
 from ..formats.staged import staged_file, staged_folder, write_text
@@ -69,8 +70,8 @@ def cmd_dataset(args) -> int:
     hdri_files(args.hdri_dir)
     for name, value in parse_params(args.param).items():
         layouts.resolve_params(args.layout, args.seed, {name: value})
-    document = run_dataset(args.out, args.count, args.seed, forwarded_sample_arguments(args), workers=args.workers,
-                           split=args.split, progress_file=args.progress_file)
+    document = run_dataset(args.out, args.count, args.seed, forwarded_sample_arguments(args), split=args.split,
+                           progress_file=args.progress_file, executor=executor_options(args))
     ok = sum(s["status"] == "ok" for s in document["samples"])
     print(f"wrote {args.out}: {ok} of {args.count} samples ({len(document['splits']['train'])} train, "
           f"{len(document['splits']['val'])} val)" + (f", {args.count - ok} failed" if ok < args.count else ""))
@@ -83,7 +84,8 @@ def cmd_sweep(args) -> int:
     values = [v.strip() for v in (args.values or FACTORS[args.factor][1]).split(",") if v.strip()]
     if not values:
         raise UserError(f"{args.values!r} holds no values; allowed: comma-separated values", field="--values")
-    rows = run_sweep(args.out, args.factor, values, args.seeds, args.seed, forwarded_sample_arguments(args))
+    rows = run_sweep(args.out, args.factor, values, args.seeds, args.seed, forwarded_sample_arguments(args),
+                     executor=executor_options(args))
     for line in summary(values, rows):
         accuracy = "-" if line["accuracy_median_mm"] is None else f"{line['accuracy_median_mm']:.2f} mm"
         print(f"{args.factor} {line['value']}: {line['success_rate']:.0%} of {line['runs']} ok, median accuracy "
@@ -295,14 +297,23 @@ def cmd_bench(args) -> int:
     from ..bench import suites  # the benchmarks are a leaf: see the module docstring
 
     chosen = suites.ALL if args.suite == "all" else (args.suite,)
-    if args.size and args.suite != "tradeoffs":
-        raise UserError("--quick and --size apply to --suite tradeoffs", field="--size")
+    if args.size and args.suite not in ("tradeoffs", "scaleout"):
+        raise UserError("--quick and --size apply to --suite tradeoffs and scaleout", field="--size")
+    executor = executor_options(args)
+    if executor.kind != "local" and args.suite != "tradeoffs":
+        raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
+                        field="--executor")
     command = " ".join(["python -m rebar_synth"] + sys.argv[1:])
     if args.suite == "tradeoffs":
         folder = args.out or EXTENSION_DIR / "benchmarks" / "tradeoffs"
         suites.run(args.benchmarks, command=command, suites=chosen, tradeoffs_dir=folder,
-                   tradeoffs_size=args.size or "full")
+                   tradeoffs_size=args.size or "full", executor=executor)
         print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
+        return 0
+    if args.suite == "scaleout":
+        suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
+                   scaleout_size=args.size or "full")
+        print(f"wrote the scaleout section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
     suites.run(out, repeats=args.repeats, command=command, suites=chosen)

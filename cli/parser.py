@@ -19,7 +19,9 @@ from ..model import defects, layouts, spec as spec_mod
 from ..model.appearance import hdri_files
 from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
 from ..pipeline import quality_presets
+from ..pipeline.executors import CLUSTERS, DEFAULT_TIMEOUT_S, EXECUTORS, ExecutorOptions
 from ..pipeline.sample import MODES, SampleOptions
+from ..pipeline.storage import is_url, local_path
 from ..pipeline.sweep import FACTORS
 from ..recon.photogrammetry import POSE_SOURCES, PhotogrammetryOptions
 from ..recon.sfm import MAPPERS, MATCHERS, SfmOptions
@@ -73,8 +75,9 @@ def _make_commands(commands) -> None:
     data.add_argument("--layout", choices=layouts.LAYOUTS, default="slab", help="layout rule (default: slab)")
     data.add_argument("--count", type=int, required=True, help="number of samples")
     data.add_argument("--seed", type=int, default=0, help="seed of the first sample (default 0)")
-    data.add_argument("--out", type=Path, required=True, help="dataset folder")
-    data.add_argument("--workers", type=int, default=1, help="parallel sample processes, each its own Blender")
+    data.add_argument("--out", type=dataset_target, required=True,
+                      help="dataset folder (shared by the workers, for a cluster) or an fsspec URL (s3://, gs://, "
+                           "file://...; the backend's package installed, e.g. s3fs)")
     data.add_argument("--split", type=float, default=0.8, help="share of samples in the train split (default 0.8)")
     data.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     data.add_argument("--level-of-detail", choices=LOD_LEVELS)
@@ -82,6 +85,7 @@ def _make_commands(commands) -> None:
     data.add_argument("--ground", choices=GROUND_TYPES)
     data.add_argument("--lighting", choices=LIGHTING_TYPES)
     data.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
+    _executor_arguments(data)
     _capture_arguments(data)
 
     sweep = commands.add_parser("sweep", help="where sfm-mvs fails: one factor at a time, several seeds, CSV + chart",
@@ -100,6 +104,7 @@ def _make_commands(commands) -> None:
     sweep.add_argument("--lighting", choices=LIGHTING_TYPES)
     sweep.add_argument("--level-of-detail", choices=LOD_LEVELS)
     sweep.add_argument("--hdri-dir", type=Path)
+    _executor_arguments(sweep)
     _capture_arguments(sweep)
     sweep.set_defaults(mode="sfm-mvs")  # where photogrammetry fails; the other modes can be swept too
 
@@ -204,16 +209,48 @@ def _bench_command(commands) -> None:
     bench.add_argument("--benchmarks", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md",
                        help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "tradeoffs"),
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "tradeoffs", "scaleout"),
                        default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
                             "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
                             "inspect: segmentation, diameters and spacings against the truth; tradeoffs: speed "
-                            "against accuracy over modes, presets, views and levels of detail (not in all)")
+                            "against accuracy over modes, presets, views and levels of detail; scaleout: samples "
+                            "per hour, local against Dask, 1 and 2 workers, projected to more (these two not in all)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")
-    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid (default full)")
+    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, or scaleout samples "
+                                                                        "(default full)")
+    _executor_arguments(bench, "with --suite tradeoffs: where its runs run")
+
+
+def _executor_arguments(parser, title: str = "where the samples run") -> None:
+    """--executor and its options: this machine's processes, or a Dask cluster (pipeline/executors.py)."""
+    group = parser.add_argument_group(title)
+    group.add_argument("--executor", choices=EXECUTORS, default="local",
+                       help="local: processes on this machine (default); dask: a Dask cluster's workers")
+    group.add_argument("--workers", type=int, default=1,
+                       help="local: parallel sample processes, each its own Blender (default 1); dask --cluster local "
+                            "without --cluster-config: worker processes")
+    group.add_argument("--scheduler", metavar="ADDRESS", help="dask: a running scheduler, e.g. tcp://head:8786")
+    group.add_argument("--cluster", choices=CLUSTERS, help="dask: start a cluster here (local), on SSH hosts or as "
+                                                           "SLURM jobs, from --cluster-config")
+    group.add_argument("--cluster-config", type=Path, metavar="FILE",
+                       help="TOML: cores, memory and GPU slots per sample and per worker, a timeout, SSH hosts, "
+                            "SLURM walltime/queue (README: More than one machine)")
+    group.add_argument("--sample-timeout", type=float, metavar="SECONDS",
+                       help=f"stop a sample process running longer (default: the config file's, else "
+                            f"{DEFAULT_TIMEOUT_S:g})")
+
+
+def dataset_target(text: str) -> Path | str:
+    """A dataset's --out: a folder, or an fsspec URL kept as text (a Path would fold its //)."""
+    return text if is_url(text) else Path(local_path(text))
+
+
+def executor_options(args) -> ExecutorOptions:
+    return ExecutorOptions.from_arguments(args.executor, args.workers, args.scheduler, args.cluster,
+                                          args.cluster_config, args.sample_timeout)
 
 
 def _scene_arguments(parser) -> None:

@@ -1,14 +1,17 @@
 """Many samples from consecutive seeds, resumable, in the formats segmentation networks read.
 
-Each sample is made by a worker process running ``sample`` (its own Blender)
-into ``DIR/samples/<name>``; a sample folder appears only when complete, so a
-rerun skips what exists and a killed run loses only the samples in flight.
-Afterwards the dataset files are derived from the samples:
+Each sample is a job (pipeline/sample_task.py) that runs ``sample`` in its own process (its own
+Blender) on this machine's pool or a Dask cluster (pipeline/executors.py), stages it locally and
+moves it into ``DIR/samples/<name>`` whole, then writes its marker ``DIR/markers/<name>.json``.
+DIR is a folder (shared, for a cluster) or an fsspec URL (pipeline/storage.py).  A rerun scans
+the markers and makes only the samples without one, whatever machines ran the first; a killed
+run loses only the samples in flight.  Afterwards the client derives the dataset files from the
+marked samples, once:
 
 - ``dataset.json``: samples, seeds, status (a failure keeps its reason; a failed reconstruction is a
   complete sample folder without points, kept and not retried on resume), spec hashes, splits, classes
   and software versions.  Timings stay in each sample's metrics.json, so two runs of the same
-  command write the same dataset.json.
+  command write the same dataset.json, on one machine or many.
 - OneFormer3D / mmdet3d (S3DIS-style): ``points/<name>.bin`` float32 (N, 6) x y z r g b (colours 0-255),
   ``instance_mask/<name>.bin`` int64 (bar id, 0 = not rebar), ``semantic_mask/<name>.bin`` int64
   (truth/labels.py SEMANTIC_CLASSES), and ``rebar_infos_<split>.pkl`` in the mmdet3d v2 layout.
@@ -19,18 +22,18 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import shutil
-import subprocess
-import sys
-import threading
-from concurrent.futures import ThreadPoolExecutor, as_completed
+import tempfile
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from .executors import ExecutorOptions, open_executor
+from .markers import MARKERS, marker_document
+from .runner import worker_command  # noqa: F401 - the operators start their background jobs with it
 from .sample import software_versions
+from .sample_task import SampleTask, make_sample, sample_name, task_key
+from .storage import SAMPLES, Storage
 from ..common.errors import UserError
 from ..formats import coco, oneformer3d, ply
 from ..formats.staged import write_text
@@ -39,101 +42,106 @@ from ..truth.labels import SEMANTIC_CLASSES
 SCHEMA = "rebar_synth/dataset"
 
 
-def worker_command() -> list[str]:
-    """How to start a ``sample`` process: the bpy module's Python, or a background Blender."""
-    bpy = sys.modules.get("bpy")  # only look when Blender is loaded already: importing bpy here costs
-    binary = bpy.app.binary_path if bpy is not None else ""  # a second and crashes at exit beside threads
-    if binary:  # inside real Blender: sys.executable is its bundled Python, which has no bpy
-        entry = Path(__file__).resolve().parent.parent / "scripts" / "blender_entry.py"
-        return [binary, "--background", "--factory-startup", "--python", str(entry), "--"]
-    return [sys.executable, "-m", __package__.rsplit(".", 1)[0]]
-
-
-def sample_name(seed: int) -> str:
-    return f"{seed:06d}"
-
-
-def run_dataset(out: Path, count: int, seed: int, sample_args: list[str], workers: int = 1, split: float = 0.8,
-                progress_file: Path | None = None, show_progress: bool = True) -> dict:
-    """Make (or complete) the dataset; returns the dataset.json document."""
+def run_dataset(out: Path | str, count: int, seed: int, sample_args: list[str], workers: int = 1,
+                split: float = 0.8, progress_file: Path | None = None, show_progress: bool = True,
+                executor: ExecutorOptions | None = None) -> dict:
+    """Make (or complete) the dataset at ``out`` (a folder or an fsspec URL); returns the dataset.json document."""
     if not 1 <= count <= 100_000:
         raise UserError(f"{count} is not allowed; allowed: 1 to 100000 samples", field="--count")
-    if not 1 <= workers <= 64:
-        raise UserError(f"{workers} is not allowed; allowed: 1 to 64 workers", field="--workers")
     if not 0.0 < split <= 1.0:
         raise UserError(f"{split} is not allowed; allowed: a share in (0, 1]", field="--split")
-    samples_dir = out / "samples"
-    try:
-        samples_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot write to '{out}' ({exc.strerror})", field="--out") from None
-    _remove_stale_staging(samples_dir)
+    executor = executor or ExecutorOptions.from_arguments(workers=workers)
+    storage = Storage(out)
+    storage.prepare()
     seeds = [seed + i for i in range(count)]
-    todo = [s for s in seeds if not (samples_dir / sample_name(s) / "metrics.json").is_file()]
-    failures: dict[int, str] = {}
-    lock = threading.Lock()
-    processes: set[subprocess.Popen] = set()
-    done = count - len(todo)
-
-    def work(s: int) -> tuple[int, str | None]:
-        command = [*worker_command(), "sample", *sample_args, "--seed", str(s),
-                   "--out", str(samples_dir / sample_name(s))]
-        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                   env=dict(os.environ, TQDM_DISABLE="1"))
-        with lock:
-            processes.add(process)
-        _, stderr = process.communicate()
-        with lock:
-            processes.discard(process)
-        if process.returncode == 0:
-            return s, None
-        lines = [line for line in stderr.strip().splitlines() if line.strip()]
-        return s, lines[-1] if lines else f"exit code {process.returncode}"
-
-    _write_progress(progress_file, done, count, 0, "running")
-    bar = tqdm(total=count, initial=done, desc="dataset", unit="sample", disable=None if show_progress else True)
-    pool = ThreadPoolExecutor(max_workers=workers)
-    try:
-        futures = [pool.submit(work, s) for s in todo]
-        for future in as_completed(futures):
-            s, reason = future.result()
-            if reason:
-                failures[s] = reason
-                bar.write(f"sample {sample_name(s)} failed: {reason}")
-            done += 1
-            bar.update(1)
-            _write_progress(progress_file, done, count, len(failures), "running")
-    except KeyboardInterrupt:
-        for future in futures:
-            future.cancel()
-        with lock:
-            for process in processes:
-                process.terminate()  # the worker removes its staging folder on SIGTERM
-        pool.shutdown(wait=True)
-        bar.close()
-        _write_progress(progress_file, done, count, len(failures), "cancelled")
-        raise
-    pool.shutdown(wait=True)
-    bar.close()
-    document = _finish(out, seeds, failures, split, seed, sample_args)
+    _adopt_unmarked_samples(storage, seeds)
+    marked = storage.markers()
+    todo = [s for s in seeds if sample_name(s) not in marked]
+    storage.remove_incomplete([sample_name(s) for s in todo])
+    tasks = [SampleTask(s, tuple(sample_args), storage, executor.sample_timeout_s()) for s in todo]
+    failures = _make_samples(tasks, count, executor, progress_file, show_progress)
+    storage.remove_incomplete([])  # the staging folders of jobs whose worker died
+    document = _finish(storage, seeds, failures, split, seed, sample_args)
     _write_progress(progress_file, count, count, len(failures), "finished")
     return document
 
 
-def _remove_stale_staging(samples_dir: Path) -> None:
-    for stale in samples_dir.glob(".*.partial-*"):
-        shutil.rmtree(stale, ignore_errors=True)
+def _make_samples(tasks: list[SampleTask], count: int, executor: ExecutorOptions, progress_file: Path | None,
+                  show_progress: bool) -> dict[int, str]:
+    """Run the jobs with a progress bar (ETA, failures); the seeds that made no sample, with why."""
+    failures: dict[int, str] = {}
+    done = count - len(tasks)
+    bar = tqdm(total=count, initial=done, desc="dataset", unit="sample", disable=None if show_progress else True)
+    if done and tasks:
+        bar.write(f"resuming: {done} of {count} samples are complete (marked); making the other {len(tasks)}")
+    _write_progress(progress_file, done, count, 0, "running")
+    try:
+        with open_executor(executor, say=bar.write) as pool:
+            dashboard = {"dashboard": pool.dashboard} if pool.dashboard else {}
+            _write_progress(progress_file, done, count, 0, "running", dashboard)
+            for task, outcome, error in pool.run(make_sample, tasks, key=task_key):
+                reason = error or (outcome.reason if outcome.status == "error" else None)
+                if reason:
+                    failures[task.seed] = reason
+                    bar.write(f"sample {task.name} failed: {reason}")
+                done += 1
+                bar.update(1)
+                bar.set_postfix(failed=len(failures), refresh=False)
+                _write_progress(progress_file, done, count, len(failures), "running", dashboard)
+    except KeyboardInterrupt:
+        bar.close()
+        _write_progress(progress_file, done, count, len(failures), "cancelled")
+        raise
+    bar.close()
+    return failures
 
 
-def _write_progress(path: Path | None, done: int, total: int, failed: int, state: str) -> None:
+def _adopt_unmarked_samples(storage: Storage, seeds: list[int]) -> None:
+    """A folder dataset made before markers: its complete sample folders (made whole, with their
+    metrics.json) get their marker instead of being made again."""
+    if storage.folder is None:
+        return
+    for s in seeds:
+        folder = storage.folder / SAMPLES / sample_name(s)
+        if (folder / "metrics.json").is_file() and not (storage.folder / MARKERS / f"{sample_name(s)}.json").is_file():
+            storage.write_marker(sample_name(s), marker_document(sample_name(s), s, folder))
+
+
+def _write_progress(path: Path | None, done: int, total: int, failed: int, state: str, extra: dict | None = None):
     if path is None:
         return
-    write_text(path, json.dumps({"done": done, "total": total, "failed": failed, "state": state}))
+    write_text(path, json.dumps({"done": done, "total": total, "failed": failed, "state": state} | (extra or {})))
 
 
-def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float, seed: int,
+INDEX_SAMPLE_FILES = ("spec.json", "metrics.json", "points.ply", "coco.json")  # what the index files are made of
+
+
+def _finish(storage: Storage, seeds: list[int], failures: dict[int, str], split: float, seed: int,
             sample_args: list[str]) -> dict:
-    status = {s: _sample_status(out / "samples" / sample_name(s)) for s in seeds}
+    """The index files, from the marked samples: in place on a folder; on a URL, made in a local
+    folder from the samples' files and uploaded, dataset.json last."""
+    markers = storage.markers()
+    if storage.folder is not None:
+        return _write_index(storage.folder, seeds, markers, failures, split, seed, sample_args)
+    with tempfile.TemporaryDirectory(prefix="rebar_synth_index_") as tmp:
+        local = Path(tmp)
+        for s in seeds:
+            marker = markers.get(sample_name(s))
+            if marker is None or marker["status"] != "ok":
+                continue
+            for file in INDEX_SAMPLE_FILES:
+                if file == "metrics.json" or file in marker["files"]:
+                    storage.fetch(f"{SAMPLES}/{sample_name(s)}/{file}", local)
+        document = _write_index(local, seeds, markers, failures, split, seed, sample_args)
+        made = sorted(p for p in local.rglob("*") if p.is_file() and p.relative_to(local).parts[0] != SAMPLES)
+        for path in sorted(made, key=lambda p: p.name == "dataset.json"):
+            storage.upload(path, path.relative_to(local).as_posix())
+    return document
+
+
+def _write_index(out: Path, seeds: list[int], markers: dict[str, dict], failures: dict[int, str], split: float,
+                 seed: int, sample_args: list[str]) -> dict:
+    status = {s: _marked_status(markers.get(sample_name(s))) for s in seeds}
     ok = [s for s in seeds if status[s][0] == "ok"]
     order = np.random.default_rng(seed).permutation(len(ok))
     n_train = int(round(split * len(ok)))
@@ -165,13 +173,11 @@ def _finish(out: Path, seeds: list[int], failures: dict[int, str], split: float,
     return document
 
 
-def _sample_status(folder: Path) -> tuple[str | None, str | None]:
+def _marked_status(marker: dict | None) -> tuple[str | None, str | None]:
     """("ok" | "failed" | None, reason): a failed reconstruction is a complete sample with no points."""
-    path = folder / "metrics.json"
-    if not path.is_file():
+    if marker is None:
         return None, None
-    metrics = json.loads(path.read_text(encoding="utf-8"))
-    return metrics.get("status", "ok"), metrics.get("reason")
+    return marker["status"], marker.get("reason")
 
 
 def _sample_software(out: Path, ok: list[int]) -> dict | None:

@@ -1,7 +1,7 @@
 """One way to run a ``sample`` in its own process, for the sweeps and every benchmark suite.
 
 Each run is a fresh process (its own Blender, its own memory peak), as the dataset's workers are
-(pipeline/dataset.py ``worker_command``).  A run either leaves a sample folder with its
+(``worker_command``).  A run either leaves a sample folder with its
 metrics.json, whose ``usable`` block says whether its cloud can be used (truth/usability.py), or
 fails with one line that says why.  Exit 3 is a failed reconstruction: a complete sample folder
 too, with its reason.
@@ -12,13 +12,24 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
+import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from .dataset import worker_command
-
 EXIT_RECONSTRUCTION_FAILED = 3  # the CLI's exit for a sample whose reconstruction failed (a result)
+
+
+def worker_command() -> list[str]:
+    """How to start a ``sample`` process: the bpy module's Python, or a background Blender."""
+    bpy = sys.modules.get("bpy")  # only look when Blender is loaded already: importing bpy here costs
+    binary = bpy.app.binary_path if bpy is not None else ""  # a second and crashes at exit beside threads
+    if binary:  # inside real Blender: sys.executable is its bundled Python, which has no bpy
+        entry = Path(__file__).resolve().parent.parent / "scripts" / "blender_entry.py"
+        return [binary, "--background", "--factory-startup", "--python", str(entry), "--"]
+    return [sys.executable, "-m", __package__.rsplit(".", 1)[0]]
 
 
 @dataclass(frozen=True)
@@ -31,14 +42,45 @@ class Finished:
 
 def run_process(command: list[str], timeout: float | None = None) -> Finished:
     """Run ``command`` with progress bars off; a process past ``timeout`` seconds is stopped and
-    reported as such."""
+    reported as such.  The process is listed while it runs (``stop_running``), and on Linux it
+    dies with the thread that started it: a Dask worker killed mid-sample leaves no Blender behind."""
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=dict(os.environ, TQDM_DISABLE="1"), preexec_fn=_die_with_parent())
+    with _LOCK:
+        _RUNNING.add(process)
     try:
-        done = subprocess.run(command, capture_output=True, text=True, timeout=timeout,
-                              env=dict(os.environ, TQDM_DISABLE="1"))
+        stdout, stderr = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
+        process.kill()
+        process.communicate()
         return Finished(-1, "", f"stopped after {timeout:g} s (timeout)")
-    lines = [line for line in done.stderr.splitlines() if line.strip()]
-    return Finished(done.returncode, done.stdout, lines[-1] if lines else f"exit {done.returncode}")
+    finally:
+        with _LOCK:
+            _RUNNING.discard(process)
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    return Finished(process.returncode, stdout, lines[-1] if lines else f"exit {process.returncode}")
+
+
+_RUNNING: set[subprocess.Popen] = set()
+_LOCK = threading.Lock()
+
+
+def stop_running() -> None:
+    """Ask every process started here to stop as Ctrl-C would (a sample removes its staging folder)."""
+    with _LOCK:
+        for process in _RUNNING:
+            process.terminate()
+
+
+def _die_with_parent():
+    """Linux: the child gets SIGTERM when the thread that started it ends (prctl PR_SET_PDEATHSIG);
+    elsewhere nothing (a killed worker's sample then runs to its end, in its own staging folder)."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes  # resolved before the fork: the child only calls it
+
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    return lambda: prctl(1, signal.SIGTERM)  # 1: PR_SET_PDEATHSIG
 
 
 def finished_sample(out: Path) -> dict | None:

@@ -2,7 +2,8 @@
 
 ``python -m rebar_synth sweep --factor views --values 8,16,32,48 --seeds 3 --out DIR`` runs
 ``sample`` (``--mode sfm-mvs`` unless told otherwise) for every value and seed (each in its own process, as the dataset does)
-into ``DIR/runs/<factor>-<value>/<seed>``, reusing finished runs, then writes
+into ``DIR/runs/<factor>-<value>/<seed>``, reusing finished runs, on this machine or a Dask
+cluster (``--executor``, pipeline/executors.py), then writes
 ``DIR/sweep_<factor>.csv`` (one row per run) and ``DIR/sweep_<factor>.png`` (success rate and
 accuracy against the factor).  A run counts as a success when its output can be used: the
 sample's ``usable`` judgement (truth/usability.py), not merely a reconstruction that finished.
@@ -12,13 +13,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..common.errors import UserError
 from ..formats.csv_table import write_rows
 from ..formats.staged import staged_file
 from ..truth.usability import usable_of
-from .runner import run_sample
+from .executors import ExecutorOptions, run_samples
 
 # factor -> (sample arguments for one value, default values)
 FACTORS = {
@@ -36,18 +35,17 @@ COLUMNS = ("factor", "value", "seed", "status", "reason", "usable", "usable_fail
 
 
 def run_sweep(out: Path, factor: str, values: list[str], seeds: int, first_seed: int, sample_args: list[str],
-              show_progress: bool = True) -> list[dict]:
+              show_progress: bool = True, executor: ExecutorOptions | None = None) -> list[dict]:
     if factor not in FACTORS:
         raise UserError(f"{factor!r} is not a factor; allowed: {', '.join(FACTORS)}", field="--factor")
     if not 1 <= seeds <= 100:
         raise UserError(f"{seeds} is not allowed; allowed: 1 to 100 seeds", field="--seeds")
     arguments, _ = FACTORS[factor]
     runs = [(value, first_seed + k) for value in values for k in range(seeds)]
-    rows = []
-    for value, seed in tqdm(runs, desc=f"sweep {factor}", unit="run", disable=None if show_progress else True):
-        folder = out / "runs" / f"{factor}-{value}" / f"{seed:06d}"
-        metrics = run_sample([*sample_args, *arguments(value), "--seed", str(seed)], folder, reuse=True)
-        rows.append(_row(factor, value, seed, metrics))
+    results = run_samples([([*sample_args, *arguments(value), "--seed", str(seed)],
+                            out / "runs" / f"{factor}-{value}" / f"{seed:06d}") for value, seed in runs],
+                          executor or ExecutorOptions(), f"sweep {factor}", show_progress)
+    rows = [_row(factor, value, seed, metrics) for (value, seed), metrics in zip(runs, results)]
     write_rows(out / f"sweep_{factor}.csv", COLUMNS, rows)
     chart(out / f"sweep_{factor}.png", factor, values, rows)
     return rows

@@ -1,0 +1,64 @@
+"""One dataset sample as a job: made in a local staging folder by a fresh ``sample`` process, moved
+into the dataset whole, then marked complete.  It runs on whichever machine the executor picks.
+
+A sample that fails (the process exits with an error, or runs past its timeout) is a result with
+its reason, not an exception: it is recorded once and not retried.  Only what is not the
+sample's doing raises (the dataset's storage unreachable), so that the executor runs it again.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+
+from .markers import marker_document
+from .runner import EXIT_RECONSTRUCTION_FAILED, run_process, worker_command
+from .storage import Storage
+
+
+def sample_name(seed: int) -> str:
+    return f"{seed:06d}"
+
+
+@dataclass(frozen=True)
+class SampleTask:
+    seed: int
+    arguments: tuple[str, ...]  # the ``sample`` arguments but --seed and --out
+    storage: Storage
+    timeout_s: float
+
+    @property
+    def name(self) -> str:
+        return sample_name(self.seed)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    seed: int
+    status: str  # ok | failed (a complete sample whose reconstruction failed) | error (no sample)
+    reason: str | None = None
+
+
+def task_key(task: SampleTask) -> str:
+    return f"sample-{task.name}"
+
+
+def make_sample(task: SampleTask) -> Outcome:
+    staging = task.storage.staging_folder(task.name)
+    try:
+        made = staging / task.name
+        done = run_process([*worker_command(), "sample", *task.arguments, "--seed", str(task.seed),
+                            "--out", str(made)], task.timeout_s)
+        if done.returncode not in (0, EXIT_RECONSTRUCTION_FAILED) or not (made / "metrics.json").is_file():
+            return Outcome(task.seed, "error", done.error)
+        marker = marker_document(task.name, task.seed, made)
+        task.storage.put_sample(made, task.name)
+        task.storage.write_marker(task.name, marker)
+        return Outcome(task.seed, marker["status"], marker.get("reason"))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def read_metrics(folder) -> dict:
+    return json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
