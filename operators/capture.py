@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import bpy
@@ -10,16 +9,18 @@ import numpy as np
 
 from ..capture import cameras as cam, camera_files, render_presets
 from ..common.errors import UserError
-from ..model.spec import bar_models, check
-from ..scene import render
+from ..model.spec import bar_models
+from ..scene import bar_state, render
 from .stage import ModalOrWait, StageOperator, report_done, report_error
 
 
 def scene_spec(scene) -> dict:
-    text = scene.get("rebar_synth_spec")
-    if not text:
-        raise UserError("this scene has no rebar yet; generate it first", field="scene")
-    return check(json.loads(text))
+    """The bars on screen, hand edits and generators included (scene/read_back.py)."""
+    from ..scene import read_back  # scipy (collisions): imported on use, not at register time
+
+    if not any(bar_state.is_bar(o) for o in scene.objects):
+        raise UserError("this scene has no rebar yet; generate it or add a generator first", field="scene")
+    return read_back.scene_spec(scene)
 
 
 def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:

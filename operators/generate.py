@@ -50,6 +50,18 @@ class REBAR_OT_generate_scene(StageOperator, stage="generate"):
     bl_idname = "rebar_synth.generate_scene"
     bl_label = "Generate Rebar Scene"
 
+    def invoke(self, context, event):
+        """The button asks before it replaces bars edited by hand (generators' bars are not replaced)."""
+        from ..scene import bar_state, build
+
+        collection = bpy.data.collections.get(build.BARS_COLLECTION)
+        edited = [o for o in (collection.objects if collection else ()) if bar_state.is_bar(o) and bar_state.is_edited(o)]
+        if not edited:
+            return self.execute(context)
+        return context.window_manager.invoke_confirm(
+            self, event, title="Replace Edited Bars", confirm_text="Replace",
+            message=f"{len(edited)} bars of the generated scene were edited by hand; replace them?")
+
     def run(self, context, settings) -> str:
         from ..scene import build  # scipy and cv2: imported on use, not at register time
 

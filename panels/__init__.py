@@ -5,11 +5,13 @@ import bpy
 from . import settings
 from .capture import VIEW3D_PT_rebar_synth_capture
 from .dataset import VIEW3D_PT_rebar_synth_dataset
+from .export import VIEW3D_PT_rebar_synth_export
 from .generate import VIEW3D_PT_rebar_synth_generate
+from .generators import VIEW3D_PT_rebar_synth_generators
 from .inspect import VIEW3D_PT_rebar_synth_inspect
 
-PANELS = (VIEW3D_PT_rebar_synth_generate, VIEW3D_PT_rebar_synth_capture, VIEW3D_PT_rebar_synth_dataset,
-          VIEW3D_PT_rebar_synth_inspect)
+PANELS = (VIEW3D_PT_rebar_synth_generators, VIEW3D_PT_rebar_synth_generate, VIEW3D_PT_rebar_synth_capture,
+          VIEW3D_PT_rebar_synth_export, VIEW3D_PT_rebar_synth_dataset, VIEW3D_PT_rebar_synth_inspect)
 
 
 def register():

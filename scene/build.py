@@ -19,7 +19,7 @@ from ..model.spec import BarModel, bar_models, dumps
 from ..nodes.bar import RIB_TYPE_INDEX, bar_group
 from ..nodes.materials import ground_material, steel_material
 from .markers import add_markers
-from . import lighting
+from . import bar_state, lighting
 
 COLLECTION = "Rebar Synth"
 BARS_COLLECTION = "Rebar Synth Bars"
@@ -67,28 +67,35 @@ def build(spec: dict, *, assets_dir: Path, scene: bpy.types.Scene | None = None,
     root.children.link(env_coll)
 
     result = BuildResult()
-    group, steel = bar_group(), steel_material()
-    identifiers = {item.name: item.identifier for item in group.interface.items_tree
-                   if getattr(item, "in_out", None) == "INPUT"}
     geometry = spec["geometry"]
-    gsd = geometry["target_gsd_mm"] / 1000.0
-    look = spec["appearance"]
     models = bar_models(spec)
     for k, (bar, model) in enumerate(zip(spec["bars"], models)):
-        detail = lod.resolve(geometry["level_of_detail"], gsd, model.radius, model.rib_height, model.rib_type)
-        obj = _bar_object(model, detail, group, identifiers, steel)
-        _set_appearance(obj, bar["appearance"], look)
+        obj, detail = make_bar(model, bar["appearance"], spec["appearance"], geometry)
         bars_coll.objects.link(obj)
         result.bar_objects[model.id] = obj
         result.details[model.id] = detail
         if progress and (k % 50 == 0 or k == len(models) - 1):
             progress((k + 1) / len(models))
-    result.ground = _ground(spec["ground"], models, env_coll)
+    result.ground = make_ground(spec["ground"], models, env_coll)
     result.markers = add_markers(spec.get("markers", []), env_coll)
     lighting.apply(spec["lighting"], scene, env_coll, assets_dir)
     scene["rebar_synth_spec"] = dumps(spec)  # the .blend carries the spec that made it
-    scene["rebar_synth_rib_tolerance_m"] = rib_tolerance(models, geometry["level_of_detail"], gsd)
+    scene["rebar_synth_rib_tolerance_m"] = rib_tolerance(models, geometry["level_of_detail"],
+                                                         geometry["target_gsd_mm"] / 1000.0)
     return result
+
+
+def make_bar(model: BarModel, bar_look: dict, scene_look: dict, geometry: dict) -> tuple[bpy.types.Object, lod.Detail]:
+    """One bar object (not linked to a collection), marked as built (scene/bar_state.py)."""
+    group = bar_group()
+    identifiers = {item.name: item.identifier for item in group.interface.items_tree
+                   if getattr(item, "in_out", None) == "INPUT"}
+    detail = lod.resolve(geometry["level_of_detail"], geometry["target_gsd_mm"] / 1000.0, model.radius,
+                         model.rib_height, model.rib_type)
+    obj = _bar_object(model, detail, group, identifiers, steel_material())
+    _set_appearance(obj, bar_look, scene_look)
+    bar_state.mark_built(obj)
+    return obj, detail
 
 
 def _bar_object(model: BarModel, detail: lod.Detail, group, identifiers, material) -> bpy.types.Object:
@@ -110,7 +117,7 @@ def _bar_object(model: BarModel, detail: lod.Detail, group, identifiers, materia
     obj["rebar_designation"] = model.designation
     obj["rebar_level_of_detail"] = detail.level
     obj.pass_index = model.id  # the Object Index pass gives instance masks
-    modifier = obj.modifiers.new("Rebar Synth Bar", "NODES")
+    modifier = obj.modifiers.new(bar_state.MODIFIER, "NODES")
     modifier.node_group = group
     values = {
         "Diameter": 2 * model.radius,
@@ -140,13 +147,14 @@ def _set_appearance(obj, bar_look: dict, scene_look: dict) -> None:
     obj["rebar_texture_scale"] = scene_look["texture_scale"]
 
 
-def _ground(ground: dict, models: list[BarModel], collection) -> bpy.types.Object | None:
+def make_ground(ground: dict, models: list[BarModel], collection) -> bpy.types.Object | None:
     if ground["type"] == "none":
         return None
     points = np.concatenate([m.points for m in models])
     cx, cy = (points[:, :2].min(0) + points[:, :2].max(0)) / 2
     half = ground.get("size_m", 4.0) / 2
     mesh = bpy.data.meshes.new("Ground")
+    mesh["ground_type"] = ground["type"]
     mesh.from_pydata([(cx - half, cy - half, 0), (cx + half, cy - half, 0), (cx + half, cy + half, 0),
                       (cx - half, cy + half, 0)], [], [(0, 1, 2, 3)])
     mesh.materials.append(ground_material(ground["type"]))

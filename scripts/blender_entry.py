@@ -2,7 +2,12 @@
 
     blender --background --python scripts/blender_entry.py -- generate --layout slab --seed 0 --out DIR
 
-Arguments after ``--`` are the same as for ``python -m rebar_synth``.  The
+Arguments after ``--`` are the same as for ``python -m rebar_synth``, plus ``export``, which writes a
+labelled sample of the scene Blender opened, with its cameras (pipeline/scene_export.py):
+
+    blender --background scene.blend --python scripts/blender_entry.py -- export --out DIR [--mode depth]
+
+The
 installed extension is used when Blender has it (its wheels come with it);
 otherwise the package is loaded from the folder above this script, which
 then needs numpy, scipy and tqdm importable.
@@ -42,6 +47,8 @@ def package_beside_this_script():
 def main() -> int:
     argv = sys.argv[sys.argv.index("--") + 1:] if "--" in sys.argv else []
     package = installed_extension() or package_beside_this_script()
+    if argv[:1] == ["export"]:
+        return importlib.import_module(f"{package.__name__}.pipeline.scene_export").main(argv[1:])
     cli = importlib.import_module(f"{package.__name__}.cli.main")
     return cli.main(argv)
 

@@ -1,0 +1,51 @@
+"""Export: validate the scene on screen, then reconstruct and label it with its own cameras."""
+
+import bpy
+from bpy.props import EnumProperty, StringProperty
+
+from .base import RebarPanel, StageSettings, draw_props, draw_run_button
+
+
+class RebarSynthExportSettings(StageSettings, bpy.types.PropertyGroup):
+    mode: EnumProperty(name="Mode", default="depth", items=[
+        ("sfm-mvs", "SfM + MVS", "Photogrammetry on the renders: COLMAP SfM, dense stereo, fusion"),
+        ("depth", "Depth", "What the cameras see, with an MVS-like error model"),
+        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)")])
+    pose_source: EnumProperty(name="Pose Source", items=[
+        ("gt-align", "Camera Centres", "Align the SfM model to the true camera centres"),
+        ("apriltag", "AprilTag", "Scale and place the model by an AprilTag beside the bars"),
+        ("known", "Exact Poses", "Skip pose estimation: triangulate with the exact poses")])
+    out_dir: StringProperty(name="Sample Folder", subtype="DIR_PATH", default="//sample/")
+    problems: StringProperty(name="Problems", default="", options={"SKIP_SAVE"},
+                             description="What Validate Scene found, one line each")
+
+
+def estimate_line(scene) -> str:
+    """The export's expected time from the measured per-view costs, for the scene's cameras."""
+    from ..pipeline.scene_export import MEASURED_AT_COMMIT, estimated_seconds
+
+    cameras = [o for o in scene.objects if o.type == "CAMERA"]
+    if not cameras:
+        return "No cameras: Sample Cameras (Capture) or add your own"
+    settings = scene.rebar_synth
+    share = scene.render.resolution_percentage / 100
+    width, height = round(scene.render.resolution_x * share), round(scene.render.resolution_y * share)
+    seconds = estimated_seconds(settings.export.mode, len(cameras), width, height, settings.capture.preset,
+                                settings.export.pose_source)
+    return f"{len(cameras)} views at {width}x{height}: about {seconds:.0f} s on 2 cores (measured at {MEASURED_AT_COMMIT})"
+
+
+class VIEW3D_PT_rebar_synth_export(RebarPanel, stage="export"):
+    bl_label = "Export"
+
+    def draw_settings(self, layout, settings):
+        layout.operator("rebar_synth.validate_scene", icon="CHECKMARK")
+        for line in settings.problems.splitlines():
+            layout.label(text=line, icon="ERROR")
+        layout.prop(settings, "mode")
+        poses = layout.row()
+        poses.enabled = settings.mode == "sfm-mvs"  # only photogrammetry estimates the poses
+        poses.prop(settings, "pose_source")
+        draw_props(layout, settings, ("out_dir",))
+        layout.label(text=estimate_line(bpy.context.scene), icon="TIME")
+        draw_run_button(layout, "rebar_synth.export_labelled_sample", self.stage, icon="EXPORT")

@@ -1,0 +1,244 @@
+"""Live generators and hand edits through the real bpy module: what a Blender user changes on screen is
+what the spec read back says (scene/read_back.py), and a generator's rebuild keeps the edits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rebar_synth.model import layouts, spec as spec_mod
+
+SLAB = {"bars_x": 4, "bars_y": 4, "chairs": False, "bow_m": 0.0}  # straight bars: an end moved stays valid
+
+
+@pytest.fixture
+def ui(empty_blend):
+    import rebar_synth
+
+    rebar_synth.register()
+    yield empty_blend
+    rebar_synth.unregister()
+
+
+def add(bpy, kind, location=(0.0, 0.0, 0.0), **params):
+    from rebar_synth.scene import generators
+
+    return generators.add(bpy.context.scene, kind, location, **params)
+
+
+def read(bpy):
+    from rebar_synth.scene import read_back
+
+    return read_back.scene_spec(bpy.context.scene)
+
+
+def bars_by_id(spec):
+    return {bar["id"]: bar for bar in spec["bars"]}
+
+
+def bar(bpy, bar_id):
+    return bpy.data.objects[f"Bar {bar_id:05d}"]
+
+
+def select_only(bpy, *objects):
+    bpy.context.view_layer.update()  # objects linked since the last update are not selectable before it
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj in objects)
+    bpy.context.view_layer.objects.active = objects[0]
+
+
+def move_vertex_in_edit_mode(bpy, obj, index, offset):
+    import bmesh
+
+    select_only(bpy, obj)
+    bpy.ops.object.mode_set(mode="EDIT")
+    mesh = bmesh.from_edit_mesh(obj.data)
+    mesh.verts.ensure_lookup_table()
+    mesh.verts[index].co.z += offset
+    bmesh.update_edit_mesh(obj.data)
+
+
+def test_a_parameter_change_rebuilds_exactly_that_generator(ui):
+    bpy = ui
+    from rebar_synth.scene import generators
+
+    slab = add(bpy, "slab", **SLAB)
+    column = add(bpy, "column", (0.0, 0.0, 0.1), height_m=0.6)
+    column_bars = {o.name: o.as_pointer() for o in generators.bars_of(column)}
+    slab_before = len(generators.bars_of(slab))
+    slab.rebar_generator.bars_x = 5  # what dragging the slider does: the update callback rebuilds
+    assert len(generators.bars_of(slab)) == slab_before + 1
+    assert {o.name: o.as_pointer() for o in generators.bars_of(column)} == column_bars  # untouched
+    assert slab.rebar_generator.status == f"{slab_before + 1} bars rebuilt"
+    spec = read(bpy)  # a column cage standing on a slab mesh is one valid scene
+    assert len(spec["bars"]) == slab_before + 1 + len(column_bars)
+    slab.rebar_generator.spacing_x_m = 0.01  # below the bar diameter: refused, the last good bars stay
+    assert slab.rebar_generator.status.startswith("Error: layout.params.spacing_x_m:")
+    assert len(generators.bars_of(slab)) == slab_before + 1
+
+
+@pytest.mark.parametrize("kind, params", [("slab", {"bars_x": 3, "bars_y": 3}), ("column", {"height_m": 0.5}),
+                                          ("column", {"shape": "circular", "height_m": 0.5, "main_count": 6}),
+                                          ("beam", {"length_m": 0.6}), ("wall", {"length_m": 0.5, "height_m": 0.5})])
+def test_generator_spec_build_spec_is_the_identity(ui, kind, params):
+    bpy = ui
+    from rebar_synth.scene import build
+
+    location = np.array([0.3, -0.2, 0.0])
+    gen = add(bpy, kind, tuple(location), seed=2, **params)
+    rule = layouts.make_spec(kind, 2, {name: getattr(gen.rebar_generator, name)
+                                       for name in __import__("rebar_synth.scene.generators", fromlist=["x"]).PARAMS_OF[kind]})
+    first = read(bpy)
+    # generator -> spec: the layout rule's bars, where the generator stands, to 0.01 mm
+    assert len(first["bars"]) == len(rule["bars"])
+    for ours, theirs in zip(first["bars"], rule["bars"]):
+        assert np.abs(np.array(ours["centerline_m"]) - location - theirs["centerline_m"]).max() < 1e-5
+        assert (ours["designation"], ours["role"], ours["ribs"]["type"]) == \
+            (theirs["designation"], theirs["role"], theirs["ribs"]["type"])
+    # spec -> build -> spec
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    build.build(first, assets_dir=build_assets())
+    second = read(bpy)
+    assert_same_bars(first, second)
+    for key in ("lighting", "ground", "appearance", "geometry", "seed"):
+        assert second[key] == pytest.approx(first[key]) if isinstance(first[key], (int, float)) else \
+            _approx_dict(second[key], first[key])
+
+
+def build_assets():
+    from rebar_synth.operators.generate import ASSETS_DIR
+
+    return ASSETS_DIR
+
+
+def _approx_dict(got, expected):
+    assert got.keys() == expected.keys()
+    for key, value in expected.items():
+        if isinstance(value, (int, float, list)) and not isinstance(value, bool):
+            assert got[key] == pytest.approx(value, abs=1e-5), key
+        else:
+            assert got[key] == value, key
+    return True
+
+
+def assert_same_bars(first, second):
+    a, b = bars_by_id(first), bars_by_id(second)
+    assert a.keys() == b.keys()
+    for bar_id in a:
+        for key in ("role", "designation", "diameter_mm", "ribs"):
+            assert b[bar_id][key] == pytest.approx(a[bar_id][key]) if key != "ribs" else \
+                _approx_dict(b[bar_id]["ribs"], a[bar_id]["ribs"])
+        assert np.abs(np.array(b[bar_id]["centerline_m"]) - a[bar_id]["centerline_m"]).max() < 1e-5
+        assert np.abs(np.array(b[bar_id]["bend_radius_m"]) - a[bar_id]["bend_radius_m"]).max(initial=0) < 1e-5
+        _approx_dict(b[bar_id]["appearance"], a[bar_id]["appearance"])
+
+
+def test_moved_point_changed_diameter_duplicate_and_deletion_appear_in_the_spec(ui):
+    bpy = ui
+    from rebar_synth.scene import bar_state
+
+    add(bpy, "slab", **SLAB)
+    before = bars_by_id(read(bpy))
+    moved, thicker, copied, deleted = bar(bpy, 1001), bar(bpy, 1002), bar(bpy, 1006), bar(bpy, 1004)
+    move_vertex_in_edit_mode(bpy, moved, 0, -0.004)  # read back while still in Edit Mode
+    after_move = bars_by_id(read(bpy))
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bar_state.set_input(thicker, "Diameter", 0.010)  # thinner: a thicker one would cut the top layer
+    select_only(bpy, copied)
+    bpy.ops.object.duplicate()
+    duplicate = bpy.context.active_object
+    duplicate.location.z += 0.3  # well clear of the slab
+    bpy.data.objects.remove(deleted)
+    spec = bars_by_id(read(bpy))
+
+    assert after_move[1001]["centerline_m"][0][2] == pytest.approx(before[1001]["centerline_m"][0][2] - 0.004, abs=1e-6)
+    assert spec[1001]["centerline_m"] == after_move[1001]["centerline_m"]
+    assert spec[1002]["diameter_mm"] == pytest.approx(10.0) and before[1002]["diameter_mm"] == pytest.approx(12.7)
+    new_id = max(before) + 1
+    assert duplicate.name == "Bar 01006.001" and duplicate["rebar_id"] == new_id  # read back gave it its own id
+    assert np.allclose(np.array(spec[new_id]["centerline_m"]) - spec[1006]["centerline_m"], [0, 0, 0.3], atol=1e-6)
+    assert 1004 not in spec and len(spec) == len(before)
+    assert all(bar_state.is_edited(o) for o in (moved, thicker, duplicate))
+    assert not bar_state.is_edited(bar(bpy, 1003))
+
+
+def test_a_parameter_change_after_hand_edits_keeps_them_and_reset_edits_drops_them(ui):
+    bpy = ui
+    from rebar_synth.scene import bar_state, generators
+
+    slab = add(bpy, "slab", **SLAB)
+    moved, deleted = bar(bpy, 1001), bar(bpy, 1004)
+    moved.location.z += 0.05  # a hand edit of the whole bar (G Z in the viewport)
+    edited_points = bars_by_id(read(bpy))[1001]["centerline_m"]
+    bpy.data.objects.remove(deleted)
+    slab.rebar_generator.seed = 5  # another variation: every untouched bar is rebuilt
+    spec = bars_by_id(read(bpy))
+    assert spec[1001]["centerline_m"] == edited_points and 1004 not in spec
+    assert slab.rebar_generator.status == "6 bars rebuilt; kept as you left them: 1 edited and 1 deleted " \
+                                          "(Reset Edits rebuilds them)"
+    assert generators.edits_of(slab) == (1, 1)
+    select_only(bpy, slab)
+    assert bpy.ops.rebar_synth.reset_edits() == {"FINISHED"}  # the button asks first (invoke_confirm)
+    spec = bars_by_id(read(bpy))
+    assert 1004 in spec and spec[1001]["centerline_m"] != edited_points and len(spec) == 8
+    assert generators.edits_of(slab) == (0, 0)
+    assert not any(bar_state.is_edited(o) for o in generators.bars_of(slab))
+
+
+def test_joined_bars_are_read_back_as_two_bars(ui):
+    bpy = ui
+    add(bpy, "slab", **SLAB)
+    first, second = bar(bpy, 1001), bar(bpy, 1002)
+    select_only(bpy, first, second)
+    bpy.ops.object.join()
+    spec = bars_by_id(read(bpy))
+    assert "Bar 01002" not in bpy.data.objects and len(spec) == 8  # one object, two polylines, two bars
+    assert 1001 in spec and max(spec) == 1009  # the second polyline got the next free id
+
+
+def test_make_rebar_turns_a_drawn_polyline_into_a_bar_of_the_chosen_designation_and_role(ui):
+    bpy = ui
+    curve = bpy.data.curves.new("Drawn", "CURVE")
+    spline = curve.splines.new("POLY")
+    spline.points.add(2)
+    for point, co in zip(spline.points, [(0, 0, 0.1), (0.3, 0, 0.1), (0.3, 0.3, 0.1)]):
+        point.co = (*co, 1.0)
+    obj = bpy.data.objects.new("Drawn", curve)
+    bpy.context.scene.collection.objects.link(obj)
+    obj.location.x = 1.0
+    select_only(bpy, obj)
+    assert bpy.ops.rebar_synth.make_rebar(designation="D16", role="tie") == {"FINISHED"}
+    (made,) = read(bpy)["bars"]
+    assert (made["designation"], made["role"], made["diameter_mm"]) == ("D16", "tie", pytest.approx(15.9))
+    assert np.allclose(made["centerline_m"], [[1, 0, 0.1], [1.3, 0, 0.1], [1.3, 0.3, 0.1]], atol=1e-6)
+    assert made["bend_radius_m"] == pytest.approx([spec_mod.default_bend_radius_m(15.9, "tie")])
+    assert obj.hide_get()  # the drawn curve is kept, hidden
+
+
+def test_validate_reports_an_interpenetrating_edit_with_both_bar_ids_and_selects_them(ui):
+    bpy = ui
+    add(bpy, "slab", **SLAB)
+    settings = bpy.context.scene.rebar_synth.export
+    assert bpy.ops.rebar_synth.validate_scene() == {"FINISHED"} and settings.status == "valid: 8 bars"
+    top = bar(bpy, 1005)  # a bar of the top layer, pushed down through the bottom layer's bars
+    top.location.z -= 0.012
+    with pytest.raises(RuntimeError, match="problems, 5 bars selected"):
+        bpy.ops.rebar_synth.validate_scene()
+    first = settings.problems.splitlines()[0]
+    assert "(id 1005)" in first and "interpenetrate" in first and "(id 100" in first.replace("(id 1005)", "")
+    assert {o.name for o in bpy.context.selected_objects} == {"Bar 01005", "Bar 01001", "Bar 01002", "Bar 01003",
+                                                              "Bar 01004"}
+
+
+def test_validate_reports_a_bend_too_tight_for_a_thicker_tie(ui):
+    bpy = ui
+    from rebar_synth.scene import bar_state
+
+    add(bpy, "column", height_m=0.5, lap_splices=False)
+    tie = bar(bpy, 1001)
+    bar_state.set_input(tie, "Diameter", 0.025)  # the tie's bends stay as drawn: too tight for 25 mm
+    with pytest.raises(RuntimeError, match="problem"):
+        bpy.ops.rebar_synth.validate_scene()
+    problems = bpy.context.scene.rebar_synth.export.problems
+    assert "'Bar 01001'.bend_radius_m" in problems and "below the minimum inside bend radius" in problems
+    assert tie in bpy.context.selected_objects
