@@ -1,7 +1,7 @@
 """The ``bench`` command: run the chosen suites and write their sections of BENCHMARKS.md.
 
 Each suite lives in its own module (build_suite, sample_suite, photogrammetry, inspection,
-tradeoffs); this one runs them, stamps each fresh section with the commit, date, command and
+tradeoffs, scaleout); this one runs them, stamps each fresh section with the commit, date, command and
 machine (bench/sections.py), and keeps the sections of the suites not rerun as they were.
 """
 
@@ -11,14 +11,15 @@ import os
 from pathlib import Path
 
 from ..formats.staged import write_text
-from . import build_suite, inspection, photogrammetry, sample_suite, tradeoffs
+from . import build_suite, inspection, photogrammetry, sample_suite, scaleout, tradeoffs
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
-ALL = SUITES[:-1]  # `--suite all`: the trade-off grid is its own, longer run
+ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout"))  # `--suite all`: these are their own runs
 
 
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
-        tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full") -> None:
+        tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
+        scaleout_size: str = "full") -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
@@ -33,14 +34,17 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     if "inspect" in suites:
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite())
     if "tradeoffs" in suites:
-        sections["tradeoffs"] = tradeoffs_section(out, tradeoffs_dir, tradeoffs_size, stamp)
+        sections["tradeoffs"] = tradeoffs_section(out, tradeoffs_dir, tradeoffs_size, stamp, executor)
+    if "scaleout" in suites:
+        sections["scaleout"] = scaleout.scaleout_report(scaleout.run_scaleout_suite(scaleout_size))
     fresh = {name: stamped(text, stamp) for name, text in sections.items()}
     write_text(out, document(kept_sections(out) | fresh))  # read last: what changed in the file meanwhile is kept
 
 
-def tradeoffs_section(benchmarks: Path, folder: Path, size: str, stamp: Stamp) -> str:
-    """Run the trade-off suite into ``folder``; its report, charts linked from BENCHMARKS.md's folder."""
-    tradeoffs.run_suite(folder, size, stamp=stamp)
+def tradeoffs_section(benchmarks: Path, folder: Path, size: str, stamp: Stamp, executor=None) -> str:
+    """Run the trade-off suite into ``folder`` (its runs on ``executor``, default here one at a time);
+    its report, charts linked from BENCHMARKS.md's folder."""
+    tradeoffs.run_suite(folder, size, stamp=stamp, executor=executor)
     text = (folder / "tradeoffs.md").read_text(encoding="utf-8")
     prefix = Path(os.path.relpath(folder, benchmarks.resolve().parent)).as_posix()
     text = text.replace("](", f"]({prefix}/").replace("# Speed against accuracy", "## Speed against accuracy", 1)

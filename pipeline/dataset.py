@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 import tempfile
 from pathlib import Path
 
@@ -72,18 +73,22 @@ def _make_samples(tasks: list[SampleTask], count: int, executor: ExecutorOptions
     failures: dict[int, str] = {}
     done = count - len(tasks)
     bar = tqdm(total=count, initial=done, desc="dataset", unit="sample", disable=None if show_progress else True)
+
+    def say(line: str) -> None:  # beside the bar, on stderr: stdout carries the result line only
+        bar.write(line, file=sys.stderr)
+
     if done and tasks:
-        bar.write(f"resuming: {done} of {count} samples are complete (marked); making the other {len(tasks)}")
+        say(f"resuming: {done} of {count} samples are complete (marked); making the other {len(tasks)}")
     _write_progress(progress_file, done, count, 0, "running")
     try:
-        with open_executor(executor, say=bar.write) as pool:
+        with open_executor(executor, say=say) as pool:
             dashboard = {"dashboard": pool.dashboard} if pool.dashboard else {}
             _write_progress(progress_file, done, count, 0, "running", dashboard)
             for task, outcome, error in pool.run(make_sample, tasks, key=task_key):
                 reason = error or (outcome.reason if outcome.status == "error" else None)
                 if reason:
                     failures[task.seed] = reason
-                    bar.write(f"sample {task.name} failed: {reason}")
+                    say(f"sample {task.name} failed: {reason}")
                 done += 1
                 bar.update(1)
                 bar.set_postfix(failed=len(failures), refresh=False)

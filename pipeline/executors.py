@@ -18,6 +18,7 @@ for them.
 from __future__ import annotations
 
 import os
+import sys
 import uuid
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, field
@@ -205,7 +206,7 @@ def run_samples(runs: list[tuple[list[str], Path]], options: ExecutorOptions, de
     jobs = [(tuple(args), str(Path(folder).absolute()), options.sample_timeout_s()) for args, folder in runs]
     results: dict[str, dict | str] = {}
     with tqdm(total=len(jobs), desc=desc, unit="run", disable=None if show_progress else True) as bar:
-        with open_executor(options, say=bar.write) as pool:
+        with open_executor(options, say=lambda line: bar.write(line, file=sys.stderr)) as pool:
             for job, metrics, error in pool.run(reuse_or_run, jobs, key=_run_key):
                 results[job[1]] = error if error else metrics
                 bar.update(1)
