@@ -74,5 +74,5 @@ class REBAR_OT_export_labelled_sample(BackgroundOperator, stage="export"):
         obj, status = show_sample(out_folder(context.scene.rebar_synth.export))
         for area in (context.screen.areas if context.screen else ()):
             if area.type == "VIEW_3D":
-                area.spaces.active.shading.color_type = "ATTRIBUTE"  # the cloud's instance colours
+                area.spaces.active.shading.color_type = "VERTEX"  # Attribute: the cloud's instance colours
         return status

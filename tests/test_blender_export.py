@@ -1,0 +1,171 @@
+"""The README's "In Blender" story through the real bpy module: a column cage on a slab, one bar edited by
+hand, Validate Scene, Sample Cameras, Export Labelled Sample (its modal run driven by timer and Esc
+events), the labelled cloud in the viewport; and the same export from a script on the saved scene."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+from test_blender_ui import ESC, TIMER, send, start_modal, wait_for
+
+SLAB = {"bars_x": 4, "bars_y": 4, "chairs": False, "bow_m": 0.0}
+
+
+@pytest.fixture
+def ui(empty_blend):
+    import rebar_synth
+
+    rebar_synth.register()
+    yield empty_blend
+    rebar_synth.unregister()
+
+
+def hand_edited_scene(bpy, views=2, lens_mm=None):
+    """A column cage on a slab; bar 1001 lowered 5 mm, bar 1004 deleted, bar 1003 duplicated 0.5 m up; cameras."""
+    assert bpy.ops.rebar_synth.add_generator(kind="slab") == {"FINISHED"}
+    slab = bpy.context.active_object
+    for name, value in SLAB.items():
+        setattr(slab.rebar_generator, name, value)
+    bpy.context.scene.cursor.location = (0.0, 0.0, 0.1)  # on the slab's top layer
+    assert bpy.ops.rebar_synth.add_generator(kind="column", shape="rectangular") == {"FINISHED"}
+    column = bpy.context.active_object
+    column.rebar_generator.height_m = 0.4
+    bars = bpy.data.objects
+    bars["Bar 01001"].location.z -= 0.005  # raised, it would cut the top layer it touches
+    bpy.data.objects.remove(bars["Bar 01004"])
+    copy = bars["Bar 01003"].copy()
+    copy.data = bars["Bar 01003"].data.copy()
+    copy.location.z += 0.5
+    bars["Bar 01003"].users_collection[0].objects.link(copy)
+    capture = bpy.context.scene.rebar_synth.capture
+    capture.views, capture.resolution_x, capture.resolution_y = views, 64, 48
+    assert bpy.ops.rebar_synth.validate_scene() == {"FINISHED"}
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    if lens_mm:
+        for camera in (o for o in bpy.context.scene.objects if o.type == "CAMERA"):
+            camera.data.lens = lens_mm
+    return slab, column, copy
+
+
+def spec_ids(bpy):
+    from rebar_synth.scene import read_back
+
+    return {bar["id"] for bar in read_back.scene_spec(bpy.context.scene)["bars"]}
+
+
+def run_to_the_end(bpy, operator, timeout_s=300):
+    operator.child.process.wait(timeout=timeout_s)
+    assert send(bpy, operator, TIMER) == {"FINISHED"}, operator.child.last_error_line()
+
+
+def test_export_of_a_hand_edited_scene_labels_the_edited_bars_and_shows_the_cloud(ui, tmp_path):
+    bpy = ui
+    from rebar_synth.formats import ply
+    from rebar_synth.scene import read_back
+    from rebar_synth.scene.labelled_cloud import MAX_POINTS, OBJECT_NAME
+
+    _, _, copy = hand_edited_scene(bpy)
+    ids = spec_ids(bpy)
+    raised = next(b for b in read_back.scene_spec(bpy.context.scene)["bars"] if b["id"] == 1001)
+    settings = bpy.context.scene.rebar_synth.export
+    settings.mode, settings.out_dir = "mesh", str(tmp_path / "sample")
+    operator = start_modal(bpy, "rebar_synth.export_labelled_sample")
+    wait_for(operator.child.progress_file.is_file, 60, "progress file")
+    assert send(bpy, operator, TIMER) == {"RUNNING_MODAL"}
+    assert settings.status.endswith("%)"), settings.status
+    run_to_the_end(bpy, operator)
+
+    points = ply.read(tmp_path / "sample" / "points.ply")
+    labelled = set(np.unique(points["instance"])) - {0}
+    assert labelled == ids and 1004 not in labelled and copy["rebar_id"] in labelled
+    on_raised = points[points["instance"] == 1001]
+    centre_z = raised["centerline_m"][0][2]  # 5 mm below where the slab rule put it
+    assert np.abs(on_raised["z"] - centre_z).max() < 12.7e-3 / 2 + 1e-3
+    assert json.loads((tmp_path / "sample" / "spec.json").read_text())["capture"]["cameras"] == "given"
+    cloud = bpy.data.objects[OBJECT_NAME].data
+    assert {"instance", "semantic", "distance"} <= set(cloud.attributes.keys())
+    assert cloud.color_attributes.active_color.name == "instance_colour"
+    assert len(cloud.vertices) == min(len(points), MAX_POINTS)  # a viewport's share of a big cloud
+    metrics = json.loads((tmp_path / "sample" / "metrics.json").read_text())
+    assert settings.status == f"{len(points):,} points, {metrics['labels']['instances']} bars, " \
+                              "bar completeness 100% (true surfaces)"
+
+
+def test_export_in_depth_mode_renders_with_each_cameras_own_lens(ui, tmp_path):
+    bpy = ui
+    import cv2
+
+    hand_edited_scene(bpy, views=2, lens_mm=30.0)
+    settings = bpy.context.scene.rebar_synth.export
+    settings.mode, settings.out_dir = "depth", str(tmp_path / "sample")
+    run_to_the_end(bpy, start_modal(bpy, "rebar_synth.export_labelled_sample"))
+    from rebar_synth.capture import camera_files
+
+    intrinsics, poses, _ = camera_files.read_cameras_json(tmp_path / "sample" / "cameras.json")
+    assert (intrinsics.width, intrinsics.height) == (64, 48)
+    assert intrinsics.fx == pytest.approx(30.0 / 36.0 * 64)  # the cameras' 30 mm lens, not the phone's
+    scene_cameras = sorted((o for o in bpy.context.scene.objects if o.type == "CAMERA"), key=lambda o: o.name)
+    for pose, camera in zip(poses, scene_cameras):
+        assert np.allclose(pose[:3, 3], camera.matrix_world.translation, atol=1e-9)
+    seen = set()
+    for mask in (tmp_path / "sample" / "masks").iterdir():
+        seen |= set(np.unique(cv2.imread(str(mask), cv2.IMREAD_UNCHANGED)).tolist()) - {0}
+    assert seen and seen <= spec_ids(bpy) and 1004 not in seen
+
+
+def test_esc_cancels_the_export_and_nothing_is_written(ui, tmp_path):
+    bpy = ui
+    from rebar_synth.operators import background
+
+    hand_edited_scene(bpy)
+    settings = bpy.context.scene.rebar_synth.export
+    settings.mode, settings.out_dir = "depth", str(tmp_path / "sample")
+    operator = start_modal(bpy, "rebar_synth.export_labelled_sample")
+    wait_for(operator.child.progress_file.is_file, 60, "progress file")
+    assert send(bpy, operator, ESC) == {"RUNNING_MODAL"}
+    assert settings.status.startswith("cancelling")
+    operator.child.process.wait(timeout=60)
+    assert send(bpy, operator, TIMER) == {"CANCELLED"}
+    assert settings.status == "cancelled: nothing was written"
+    assert not (tmp_path / "sample").exists() and not background.is_running("export")
+
+
+def test_an_invalid_scene_is_not_exported_and_says_why(ui, tmp_path):
+    bpy = ui
+    hand_edited_scene(bpy)
+    bpy.data.objects["Bar 01005"].location.z -= 0.012  # through the bottom layer
+    settings = bpy.context.scene.rebar_synth.export
+    settings.out_dir = str(tmp_path / "sample")
+    with pytest.raises(RuntimeError, match="interpenetrate"):
+        bpy.ops.rebar_synth.export_labelled_sample()
+    assert settings.status.startswith("Error: scene: 'Bar 0100") and "'Bar 01005' (id 1005)" in settings.status
+
+
+def test_a_saved_hand_edited_scene_exports_from_the_script(ui, tmp_path):
+    bpy = ui
+    from rebar_synth.formats import ply
+
+    hand_edited_scene(bpy)
+    ids = spec_ids(bpy)
+    blend = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    out = tmp_path / "sample"
+    command = [sys.executable, str(REPO / "scripts" / "blender_entry.py"), "--", "export", "--blend", str(blend),
+               "--out", str(out), "--mode", "mesh"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    points = ply.read(out / "points.ply")
+    assert set(np.unique(points["instance"])) - {0} == ids
+    assert result.stdout.strip().endswith(f"{len(ids)} bars")
+    assert {p.name for p in out.iterdir()} >= {"spec.json", "cameras.json", "colmap", "points.ply", "gt_points.ply",
+                                               "metrics.json"}
+    missing = subprocess.run([*command[:5], str(tmp_path / "none.blend"), *command[6:]], capture_output=True,
+                             text=True, timeout=120)
+    assert missing.returncode == 2 and missing.stderr.strip() == f"error: --blend: no such file '{tmp_path / 'none.blend'}'"
