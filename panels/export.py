@@ -32,7 +32,8 @@ def estimate_line(scene) -> str:
     width, height = round(scene.render.resolution_x * share), round(scene.render.resolution_y * share)
     seconds = estimated_seconds(settings.export.mode, len(cameras), width, height, settings.capture.preset,
                                 settings.export.pose_source)
-    return f"{len(cameras)} views at {width}x{height}: about {seconds:.0f} s on 2 cores (measured at {MEASURED_AT_COMMIT})"
+    shown = f"{seconds / 60:.0f} min" if seconds >= 120 else f"{seconds:.1f} s" if seconds < 10 else f"{seconds:.0f} s"
+    return f"{len(cameras)} views at {width}x{height}: about {shown} on 2 cores (costs measured at {MEASURED_AT_COMMIT})"
 
 
 class VIEW3D_PT_rebar_synth_export(RebarPanel, stage="export"):

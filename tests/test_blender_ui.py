@@ -305,7 +305,7 @@ def draw(bpy, panel_name: str) -> Drawn:
 
 
 def settable(group) -> set[str]:
-    return {p.identifier for p in group.bl_rna.properties} - {"rna_type", "name", "status"}
+    return {p.identifier for p in group.bl_rna.properties} - {"rna_type", "name", "status", "problems"}
 
 
 def states_of_generate(settings):
@@ -331,9 +331,12 @@ def one_state(settings):
 PANEL_STATES = {"VIEW3D_PT_rebar_synth_generate": ("generate", states_of_generate),
                 "VIEW3D_PT_rebar_synth_capture": ("capture", one_state),
                 "VIEW3D_PT_rebar_synth_dataset": ("dataset", states_of_dataset),
+                "VIEW3D_PT_rebar_synth_export": ("export", states_of_dataset),  # the same modes
                 "VIEW3D_PT_rebar_synth_inspect": ("inspect", one_state)}
 RUN_BUTTONS = {"generate": "rebar_synth.generate_scene", "capture": "rebar_synth.render_views",
-               "dataset": "rebar_synth.generate_dataset", "inspect": "rebar_synth.inspect_scan"}
+               "dataset": "rebar_synth.generate_dataset", "inspect": "rebar_synth.inspect_scan",
+               "export": "rebar_synth.export_labelled_sample"}
+OTHER_PANELS = {"VIEW3D_PT_rebar_synth_generators": "generators"}  # test_blender_generator_panels.py
 
 
 @pytest.mark.parametrize("panel_name", PANEL_STATES)
@@ -356,10 +359,11 @@ def test_the_panels_are_the_registered_ones_each_on_its_own_stage(ui):
     bpy = ui
     from rebar_synth import panels
 
-    assert sorted(p.__name__ for p in panels.PANELS) == sorted(PANEL_STATES)
+    assert sorted(p.__name__ for p in panels.PANELS) == sorted(PANEL_STATES | OTHER_PANELS)
     for panel in panels.PANELS:
         assert bpy.types.Panel.bl_rna_get_subclass_py(panel.__name__) is panel
-        assert panel.stage == PANEL_STATES[panel.__name__][0]
+        assert panel.stage == (PANEL_STATES[panel.__name__][0] if panel.__name__ in PANEL_STATES
+                               else OTHER_PANELS[panel.__name__])
 
 
 def test_the_recording_layout_rejects_what_blender_would(ui):
