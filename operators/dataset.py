@@ -1,4 +1,5 @@
-"""Dataset: the dataset command with the Generate, Capture and Dataset settings, in a background process."""
+"""Dataset: the dataset command with the Generate, Capture and Dataset settings, in a background process
+(its samples on this computer or, with a scheduler address, on a Dask cluster's workers)."""
 
 from __future__ import annotations
 
@@ -21,13 +22,22 @@ def dataset_command(settings, progress_file: Path) -> list[str]:
             "--seed", str(generate.seed), "--mode", dataset.mode, "--views", str(capture.views),
             "--resolution", f"{capture.resolution_x}x{capture.resolution_y}", "--preset", capture.preset,
             "--sampler", capture.sampler, "--distance", f"{capture.distance_near_m}-{capture.distance_far_m}",
-            "--pose-source", dataset.pose_source, "--workers", str(dataset.workers),
+            "--pose-source", dataset.pose_source, *_executor_arguments(dataset),
             "--out", bpy.path.abspath(dataset.out_dir), "--progress-file", str(progress_file)]
+
+
+def _executor_arguments(dataset) -> list[str]:
+    if dataset.executor == "local":
+        return ["--workers", str(dataset.workers)]
+    if not dataset.scheduler.strip():
+        raise UserError("enter the Dask scheduler's address, e.g. tcp://head:8786", field="Scheduler")
+    return ["--executor", "dask", "--scheduler", dataset.scheduler.strip()]
 
 
 def samples_done(state: dict) -> str:
     failed = f", {state['failed']} failed" if state["failed"] else ""
-    return f"{state['done']} of {state['total']} samples{failed}"
+    dashboard = f" (dashboard {state['dashboard']})" if state.get("dashboard") else ""
+    return f"{state['done']} of {state['total']} samples{failed}{dashboard}"
 
 
 class REBAR_OT_generate_dataset(BackgroundOperator, stage="dataset"):
