@@ -128,7 +128,11 @@ class DaskExecutor:
 
     def __enter__(self) -> DaskExecutor:
         os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")  # before the import: workers inherit it
-        from distributed import Client  # deferred: see the module docstring
+        try:
+            from distributed import Client  # deferred: see the module docstring
+        except ImportError:
+            raise UserError(f"Dask is not installed for {sys.executable}; allowed: --executor local, or install "
+                            "requirements.txt's distributed there", field="--executor") from None
 
         try:
             if self.options.scheduler:
