@@ -4,17 +4,18 @@ import bpy
 from bpy.props import EnumProperty, StringProperty
 
 from .base import RebarPanel, StageSettings, draw_props, draw_run_button
+from .dataset import RebarSynthDatasetSettings
+
+
+def _items_of(group, name: str) -> list:
+    """The enum items of another settings group's property (its annotation, before registration)."""
+    return group.__annotations__[name].keywords["items"]
 
 
 class RebarSynthExportSettings(StageSettings, bpy.types.PropertyGroup):
-    mode: EnumProperty(name="Mode", default="depth", items=[
-        ("sfm-mvs", "SfM + MVS", "Photogrammetry on the renders: COLMAP SfM, dense stereo, fusion"),
-        ("depth", "Depth", "What the cameras see, with an MVS-like error model"),
-        ("mesh", "Mesh", "Uniform samples of the true surfaces (no render)")])
-    pose_source: EnumProperty(name="Pose Source", items=[
-        ("gt-align", "Camera Centres", "Align the SfM model to the true camera centres"),
-        ("apriltag", "AprilTag", "Scale and place the model by an AprilTag beside the bars"),
-        ("known", "Exact Poses", "Skip pose estimation: triangulate with the exact poses")])
+    # The same modes and pose sources as the Dataset panel's, one list of each.
+    mode: EnumProperty(name="Mode", default="depth", items=_items_of(RebarSynthDatasetSettings, "mode"))
+    pose_source: EnumProperty(name="Pose Source", items=_items_of(RebarSynthDatasetSettings, "pose_source"))
     out_dir: StringProperty(name="Sample Folder", subtype="DIR_PATH", default="//sample/")
     problems: StringProperty(name="Problems", default="", options={"SKIP_SAVE"},
                              description="What Validate Scene found, one line each")

@@ -9,6 +9,7 @@ import bpy
 import numpy as np
 
 from ..formats import scans
+from .point_objects import kept_indices, point_object
 
 OBJECT_NAME = "Rebar Inspection"
 MAX_POINTS = 300_000  # a viewport cloud: enough to read every bar, light enough to orbit
@@ -33,21 +34,10 @@ def show_report(report_dir: Path, scan: Path, units: str | None = None, up: str 
 def show_points(points: np.ndarray, status: np.ndarray, seed: int = 0) -> bpy.types.Object:
     """(Re)create the point object: one vertex per point, a "status" colour attribute the
     viewport's Attribute colour mode shows."""
-    if len(points) > MAX_POINTS:
-        keep = np.sort(np.random.default_rng(seed).choice(len(points), MAX_POINTS, replace=False))
-        points, status = points[keep], status[keep]
-    old = bpy.data.objects.get(OBJECT_NAME)
-    if old is not None:
-        mesh = old.data
-        bpy.data.objects.remove(old)
-        bpy.data.meshes.remove(mesh)
-    mesh = bpy.data.meshes.new(OBJECT_NAME)
-    mesh.vertices.add(len(points))
-    mesh.vertices.foreach_set("co", points.ravel())
-    colours = mesh.color_attributes.new("status", "FLOAT_COLOR", "POINT")
-    colours.data.foreach_set("color", STATUS_COLOURS[status].ravel())
-    mesh.color_attributes.active_color = colours
-    mesh.update()
-    obj = bpy.data.objects.new(OBJECT_NAME, mesh)
-    bpy.context.scene.collection.objects.link(obj)
+    keep = kept_indices(len(points), MAX_POINTS, seed)
+    obj = point_object(OBJECT_NAME, points[keep])
+    colours = obj.data.color_attributes.new("status", "FLOAT_COLOR", "POINT")
+    colours.data.foreach_set("color", STATUS_COLOURS[status[keep]].ravel())
+    obj.data.color_attributes.active_color = colours
+    obj.data.update()
     return obj

@@ -11,6 +11,7 @@ import bpy
 import numpy as np
 
 from ..formats import ply
+from .point_objects import kept_indices, point_object
 
 OBJECT_NAME = "Rebar Labelled Cloud"
 MAX_POINTS = 500_000  # a viewport cloud: enough to read every bar, light enough to orbit
@@ -31,8 +32,7 @@ def show_sample(folder: Path) -> tuple[bpy.types.Object, str]:
     """(Re)create the cloud object of the sample in ``folder``; returns it and its status line."""
     data = ply.read(folder / "points.ply")
     metrics = json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
-    if len(data) > MAX_POINTS:
-        data = data[np.sort(np.random.default_rng(0).choice(len(data), MAX_POINTS, replace=False))]
+    data = data[kept_indices(len(data), MAX_POINTS)]
     obj = _cloud(np.column_stack([data["x"], data["y"], data["z"]]).astype(np.float32),
                  data["instance"].astype(np.int32), data["semantic"].astype(np.int32),
                  data["distance"].astype(np.float32))
@@ -43,14 +43,8 @@ def show_sample(folder: Path) -> tuple[bpy.types.Object, str]:
 
 
 def _cloud(points, instance, semantic, distance) -> bpy.types.Object:
-    old = bpy.data.objects.get(OBJECT_NAME)
-    if old is not None:
-        mesh = old.data
-        bpy.data.objects.remove(old)
-        bpy.data.meshes.remove(mesh)
-    mesh = bpy.data.meshes.new(OBJECT_NAME)
-    mesh.vertices.add(len(points))
-    mesh.vertices.foreach_set("co", points.ravel())
+    obj = point_object(OBJECT_NAME, points)
+    mesh = obj.data
     mesh.attributes.new("instance", "INT", "POINT").data.foreach_set("value", instance)
     mesh.attributes.new("semantic", "INT", "POINT").data.foreach_set("value", semantic)
     mesh.attributes.new("distance", "FLOAT", "POINT").data.foreach_set("value", distance)
@@ -62,6 +56,4 @@ def _cloud(points, instance, semantic, distance) -> bpy.types.Object:
         mesh.color_attributes.new(name, "FLOAT_COLOR", "POINT").data.foreach_set("color", values.ravel())
     mesh.color_attributes.active_color = mesh.color_attributes["instance_colour"]
     mesh.update()
-    obj = bpy.data.objects.new(OBJECT_NAME, mesh)
-    bpy.context.scene.collection.objects.link(obj)
     return obj
