@@ -190,16 +190,22 @@ def start_cluster(options: ExecutorOptions):
 
         return SSHCluster(list(config.hosts), worker_options=worker | {"n_workers": config.workers or 1},
                           scheduler_options={"dashboard_address": ":8787"}, remote_python=config.python)
-    from dask_jobqueue import SLURMCluster
-
-    resources = ",".join(f"{k}={v:g}" for k, v in config.worker_resources().items())
-    cluster = SLURMCluster(cores=config.worker_cores or config.sample_cores, processes=1, memory=config.job_memory(),
-                           walltime=config.walltime, queue=config.queue, account=config.account,
-                           job_extra_directives=list(config.directives), python=config.python,
-                           worker_extra_args=["--resources", resources])  # its cores limit the samples at a time
+    cluster = slurm_cluster(config)
     # Adaptive at a fixed size: a job whose allocation ends is replaced (a plain scale() leaves it gone).
     cluster.adapt(minimum_jobs=config.workers or 1, maximum_jobs=config.workers or 1)
     return cluster
+
+
+def slurm_cluster(config: ClusterConfig):
+    """SLURM jobs of one worker each, with the config file's cores, memory, walltime and GPU slots;
+    no job is submitted until the cluster is scaled."""
+    from dask_jobqueue import SLURMCluster
+
+    resources = ",".join(f"{k}={v:g}" for k, v in config.worker_resources().items())
+    return SLURMCluster(cores=config.worker_cores or config.sample_cores, processes=1, memory=config.job_memory(),
+                        walltime=config.walltime, queue=config.queue, account=config.account,
+                        job_extra_directives=list(config.directives), python=config.python,
+                        worker_extra_args=["--resources", resources])  # its cores limit the samples at a time
 
 
 def run_samples(runs: list[tuple[list[str], Path]], options: ExecutorOptions, desc: str,

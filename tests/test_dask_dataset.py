@@ -204,3 +204,17 @@ def test_a_config_file_makes_gpu_slots_and_cores_dask_resources(tmp_path):
     assert config.worker_resources() == {"cores": 8.0, "GPU": 2.0}
     assert config.slots() == 4 and config.job_memory() == "12GiB" and config.walltime == "04:00:00"
     assert cluster_config.load(None).sample_resources() is None  # no file: workers declare nothing, tasks ask nothing
+
+
+def test_a_slurm_job_asks_for_the_config_files_resources(tmp_path):
+    from rebar_synth.pipeline import cluster_config
+    from rebar_synth.pipeline.executors import slurm_cluster
+
+    path = tmp_path / "cluster.toml"
+    path.write_text('[sample]\ncores = 2\ngpus = 1\nmemory = "3GiB"\n[workers]\ncores = 8\ngpus = 2\ncount = 3\n'
+                    '[slurm]\nwalltime = "04:00:00"\nqueue = "gpu"\ndirectives = ["--gres=gpu:2"]\n')
+    with slurm_cluster(cluster_config.load(path)) as cluster:  # dask-jobqueue's own job script, none submitted
+        script = cluster.job_script()
+    for line in ("#SBATCH -p gpu", "#SBATCH -t 04:00:00", "#SBATCH --cpus-per-task=8", "#SBATCH --gres=gpu:2",
+                 "--resources cores=8,GPU=2"):
+        assert line in script, script
