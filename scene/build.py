@@ -154,7 +154,6 @@ def make_ground(ground: dict, models: list[BarModel], collection) -> bpy.types.O
     cx, cy = (points[:, :2].min(0) + points[:, :2].max(0)) / 2
     half = ground.get("size_m", 4.0) / 2
     mesh = bpy.data.meshes.new("Ground")
-    mesh["ground_type"] = ground["type"]
     mesh.from_pydata([(cx - half, cy - half, 0), (cx + half, cy - half, 0), (cx + half, cy + half, 0),
                       (cx - half, cy + half, 0)], [], [(0, 1, 2, 3)])
     mesh.materials.append(ground_material(ground["type"]))

@@ -26,6 +26,7 @@ from ..capture import cameras as cam
 from ..common.errors import UserError
 from ..model import spec as spec_mod
 from ..nodes.bar import RIB_TYPE_INDEX
+from ..nodes.materials import GROUNDS
 from . import bar_state, generators, lighting
 
 RIB_TYPES_BY_INDEX = {index: name for name, index in RIB_TYPE_INDEX.items()}
@@ -167,12 +168,15 @@ def _lighting(scene, scene_look: dict) -> dict:
 
 
 def _ground(scene, scene_look: dict) -> dict:
+    """The look's ground as the visible ground object says: its Rebar Synth ground material is its type
+    (swap the material, the type follows), its size and texture properties."""
     ground = dict(scene_look["ground"])
-    shown = [o for o in scene.objects if o.type == "MESH" and "ground_type" in o.data and o.visible_get()]
+    types = {name: kind for kind, name in GROUNDS.items()}
+    shown = [(o, types[m.name]) for o in scene.objects if o.type == "MESH" and o.visible_get()
+             for m in o.data.materials if m is not None and m.name in types]
     if not shown:
         return ground | {"type": "none"}
-    obj = shown[0]
-    ground["type"] = str(obj.data["ground_type"])
+    obj, ground["type"] = shown[0]
     ground["size_m"] = round(float(max(obj.dimensions[0], obj.dimensions[1])), 6)
     for key in ("texture_scale", "color_jitter", "texture_offset"):
         if f"ground_{key}" in obj:

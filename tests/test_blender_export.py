@@ -169,3 +169,22 @@ def test_a_saved_hand_edited_scene_exports_from_the_script(ui, tmp_path):
     missing = subprocess.run([*command[:5], str(tmp_path / "none.blend"), *command[6:]], capture_output=True,
                              text=True, timeout=120)
     assert missing.returncode == 2 and missing.stderr.strip() == f"error: --blend: no such file '{tmp_path / 'none.blend'}'"
+
+
+def test_export_of_the_scene_blender_has_open_is_what_the_script_form_runs(ui, tmp_path):
+    """``blender --background scene.blend --python scripts/blender_entry.py -- export --out DIR`` calls
+    scene_export.main with the scene open; here the bpy module has it open."""
+    bpy = ui
+    import signal
+
+    from rebar_synth.formats import ply
+    from rebar_synth.pipeline import scene_export
+
+    hand_edited_scene(bpy)
+    ids = spec_ids(bpy)
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        assert scene_export.main(["--out", str(tmp_path / "sample"), "--mode", "mesh"]) == 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert set(np.unique(ply.read(tmp_path / "sample" / "points.ply")["instance"])) - {0} == ids

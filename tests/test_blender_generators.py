@@ -242,3 +242,43 @@ def test_validate_reports_a_bend_too_tight_for_a_thicker_tie(ui):
     problems = bpy.context.scene.rebar_synth.export.problems
     assert "'Bar 01001'.bend_radius_m" in problems and "below the minimum inside bend radius" in problems
     assert tie in bpy.context.selected_objects
+
+
+def test_light_and_ground_changed_on_screen_appear_in_the_spec(ui):
+    bpy = ui
+    from rebar_synth.nodes.materials import ground_material
+
+    add(bpy, "slab", **SLAB)
+    spec = read(bpy)
+    background = next(n for n in bpy.context.scene.world.node_tree.nodes if n.bl_idname == "ShaderNodeBackground")
+    background.inputs["Strength"].default_value *= 2
+    sun = bpy.data.objects["Rebar Synth Sun"]  # the generators' default light is sky and sun
+    sun.data.energy = 4.25
+    ground = next(o for o in bpy.context.scene.objects if o.name.startswith("Ground"))
+    ground.data.materials[0] = ground_material("plywood")
+    changed = read(bpy)
+    assert changed["lighting"]["strength"] == pytest.approx(2 * spec["lighting"]["strength"], rel=1e-5)
+    assert changed["lighting"]["sun_strength"] == pytest.approx(4.25)
+    assert changed["lighting"]["sun_elevation_deg"] == pytest.approx(spec["lighting"]["sun_elevation_deg"], abs=1e-4)
+    assert changed["ground"]["type"] == "plywood"
+    ground.hide_set(True)
+    assert read(bpy)["ground"]["type"] == "none"
+
+
+def test_make_rebar_takes_a_mesh_polyline_in_its_edge_order(ui):
+    bpy = ui
+    mesh = bpy.data.meshes.new("Drawn")
+    mesh.from_pydata([(0.3, 0.3, 0.2), (0, 0, 0.2), (0.3, 0, 0.2)], [(1, 2), (2, 0)], [])
+    obj = bpy.data.objects.new("Drawn", mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    select_only(bpy, obj)
+    assert bpy.ops.rebar_synth.make_rebar(designation="D10", role="main") == {"FINISHED"}
+    (made,) = read(bpy)["bars"]
+    assert np.allclose(made["centerline_m"], [[0.3, 0.3, 0.2], [0.3, 0, 0.2], [0, 0, 0.2]], atol=1e-6)
+    branched = bpy.data.meshes.new("Branched")
+    branched.from_pydata([(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)], [(0, 1), (0, 2), (0, 3)], [])
+    fork = bpy.data.objects.new("Fork", branched)
+    bpy.context.scene.collection.objects.link(fork)
+    select_only(bpy, fork)
+    with pytest.raises(RuntimeError, match="'Fork' is no single polyline \\(vertex 0 joins 3 or more edges\\)"):
+        bpy.ops.rebar_synth.make_rebar(designation="D10", role="main")
