@@ -14,6 +14,7 @@ asks first) drops the edits and rebuilds every slot.
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import bpy
@@ -151,14 +152,14 @@ def rebuild(obj) -> str:
     edited = {slot for slot, o in originals.items() if bar_state.is_edited(o)}
     doomed = [o for slot, o in originals.items() if slot not in edited]
     bpy.data.batch_remove([*doomed, *[o.data for o in doomed]])
-    scene_look = look(bpy.context.scene)
+    scene_look = look(obj.users_scene[0] if obj.users_scene else bpy.context.scene)
     collection = obj.users_collection[0]
     built = 0
     for slot, (bar, model) in enumerate(zip(spec["bars"], bar_models(spec))):
         if slot in skipped or slot in edited:
             continue
         bar_id = props.uid * IDS_PER_GENERATOR + slot + 1
-        model = _with_id(model, bar_id)
+        model = replace(model, id=bar_id)
         new, _ = make_bar(model, bar["appearance"], scene_look["appearance"], scene_look["geometry"])
         new.name = new.data.name = bar_object_name(bar_id)
         new["rebar_generator_uid"], new["rebar_slot"] = props.uid, slot
@@ -170,12 +171,6 @@ def rebuild(obj) -> str:
     props.skipped_slots = json.dumps(sorted(skipped))
     props.status = _status(built, len(edited), len(skipped & set(range(len(spec["bars"])))))
     return props.status
-
-
-def _with_id(model, bar_id: int):
-    from dataclasses import replace
-
-    return replace(model, id=bar_id)
 
 
 def _status(built: int, edited: int, deleted: int) -> str:

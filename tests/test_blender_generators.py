@@ -82,12 +82,12 @@ def test_a_parameter_change_rebuilds_exactly_that_generator(ui):
                                           ("beam", {"length_m": 0.6}), ("wall", {"length_m": 0.5, "height_m": 0.5})])
 def test_generator_spec_build_spec_is_the_identity(ui, kind, params):
     bpy = ui
-    from rebar_synth.scene import build
+    from rebar_synth.operators.generate import ASSETS_DIR
+    from rebar_synth.scene import build, generators
 
     location = np.array([0.3, -0.2, 0.0])
     gen = add(bpy, kind, tuple(location), seed=2, **params)
-    rule = layouts.make_spec(kind, 2, {name: getattr(gen.rebar_generator, name)
-                                       for name in __import__("rebar_synth.scene.generators", fromlist=["x"]).PARAMS_OF[kind]})
+    rule = layouts.make_spec(kind, 2, {name: getattr(gen.rebar_generator, name) for name in generators.PARAMS_OF[kind]})
     first = read(bpy)
     # generator -> spec: the layout rule's bars, where the generator stands, to 0.01 mm
     assert len(first["bars"]) == len(rule["bars"])
@@ -97,40 +97,34 @@ def test_generator_spec_build_spec_is_the_identity(ui, kind, params):
             (theirs["designation"], theirs["role"], theirs["ribs"]["type"])
     # spec -> build -> spec
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    build.build(first, assets_dir=build_assets())
+    build.build(first, assets_dir=ASSETS_DIR)
     second = read(bpy)
     assert_same_bars(first, second)
-    for key in ("lighting", "ground", "appearance", "geometry", "seed"):
-        assert second[key] == pytest.approx(first[key]) if isinstance(first[key], (int, float)) else \
-            _approx_dict(second[key], first[key])
+    assert second["seed"] == first["seed"]
+    for key in ("lighting", "ground", "appearance", "geometry"):
+        assert_close(second[key], first[key])
 
 
-def build_assets():
-    from rebar_synth.operators.generate import ASSETS_DIR
-
-    return ASSETS_DIR
-
-
-def _approx_dict(got, expected):
+def assert_close(got: dict, expected: dict) -> None:
+    """The same keys; numbers (and lists of them) within 1e-5, everything else equal."""
     assert got.keys() == expected.keys()
     for key, value in expected.items():
         if isinstance(value, (int, float, list)) and not isinstance(value, bool):
             assert got[key] == pytest.approx(value, abs=1e-5), key
         else:
             assert got[key] == value, key
-    return True
 
 
 def assert_same_bars(first, second):
     a, b = bars_by_id(first), bars_by_id(second)
     assert a.keys() == b.keys()
     for bar_id in a:
-        for key in ("role", "designation", "diameter_mm", "ribs"):
-            assert b[bar_id][key] == pytest.approx(a[bar_id][key]) if key != "ribs" else \
-                _approx_dict(b[bar_id]["ribs"], a[bar_id]["ribs"])
+        assert (b[bar_id]["role"], b[bar_id]["designation"]) == (a[bar_id]["role"], a[bar_id]["designation"])
+        assert b[bar_id]["diameter_mm"] == pytest.approx(a[bar_id]["diameter_mm"])
+        assert_close(b[bar_id]["ribs"], a[bar_id]["ribs"])
+        assert_close(b[bar_id]["appearance"], a[bar_id]["appearance"])
         assert np.abs(np.array(b[bar_id]["centerline_m"]) - a[bar_id]["centerline_m"]).max() < 1e-5
         assert np.abs(np.array(b[bar_id]["bend_radius_m"]) - a[bar_id]["bend_radius_m"]).max(initial=0) < 1e-5
-        _approx_dict(b[bar_id]["appearance"], a[bar_id]["appearance"])
 
 
 def test_moved_point_changed_diameter_duplicate_and_deletion_appear_in_the_spec(ui):
