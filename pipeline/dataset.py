@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .executors import ExecutorOptions, open_executor
-from .markers import MARKERS, marker_document
+from .markers import MARKERS, marker_document, marker_name
 from .runner import worker_command  # noqa: F401 - the operators start their background jobs with it
 from .sample import software_versions
 from .sample_task import SampleTask, make_sample, sample_name, task_key
@@ -63,14 +63,16 @@ def run_dataset(out: Path | str, count: int, seed: int, sample_args: list[str], 
     failures = _make_samples(tasks, count, executor, progress_file, show_progress)
     storage.remove_incomplete([])  # the staging folders of jobs whose worker died
     document = _finish(storage, seeds, failures, split, seed, sample_args)
-    _write_progress(progress_file, count, count, len(failures), "finished")
+    _write_progress(progress_file, count, count, sum(e["status"] != "ok" for e in document["samples"]), "finished")
     return document
 
 
 def _make_samples(tasks: list[SampleTask], count: int, executor: ExecutorOptions, progress_file: Path | None,
                   show_progress: bool) -> dict[int, str]:
-    """Run the jobs with a progress bar (ETA, failures); the seeds that made no sample, with why."""
+    """Run the jobs with a progress bar (ETA, failures); the seeds that made no sample, with why (a
+    failed reconstruction is a complete sample: its marker keeps its reason)."""
     failures: dict[int, str] = {}
+    failed = 0
     done = count - len(tasks)
     bar = tqdm(total=count, initial=done, desc="dataset", unit="sample", disable=None if show_progress else True)
 
@@ -85,17 +87,19 @@ def _make_samples(tasks: list[SampleTask], count: int, executor: ExecutorOptions
             dashboard = {"dashboard": pool.dashboard} if pool.dashboard else {}
             _write_progress(progress_file, done, count, 0, "running", dashboard)
             for task, outcome, error in pool.run(make_sample, tasks, key=task_key):
-                reason = error or (outcome.reason if outcome.status == "error" else None)
-                if reason:
+                reason = error or (outcome.reason if outcome.status != "ok" else None)
+                if error or outcome.status == "error":
                     failures[task.seed] = reason
+                if reason:
+                    failed += 1
                     say(f"sample {task.name} failed: {reason}")
                 done += 1
                 bar.update(1)
-                bar.set_postfix(failed=len(failures), refresh=False)
-                _write_progress(progress_file, done, count, len(failures), "running", dashboard)
+                bar.set_postfix(failed=failed, refresh=False)
+                _write_progress(progress_file, done, count, failed, "running", dashboard)
     except KeyboardInterrupt:
         bar.close()
-        _write_progress(progress_file, done, count, len(failures), "cancelled")
+        _write_progress(progress_file, done, count, failed, "cancelled")
         raise
     bar.close()
     return failures
@@ -108,7 +112,7 @@ def _adopt_unmarked_samples(storage: Storage, seeds: list[int]) -> None:
         return
     for s in seeds:
         folder = storage.folder / SAMPLES / sample_name(s)
-        if (folder / "metrics.json").is_file() and not (storage.folder / MARKERS / f"{sample_name(s)}.json").is_file():
+        if (folder / "metrics.json").is_file() and not (storage.folder / MARKERS / marker_name(sample_name(s))).is_file():
             storage.write_marker(sample_name(s), marker_document(sample_name(s), s, folder))
 
 

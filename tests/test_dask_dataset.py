@@ -32,9 +32,9 @@ def _data_files(folder: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def serial(tmp_path_factory) -> Path:
-    """The reference: 2 local worker processes (test_dataset.py shows a serial run makes the same files)."""
+    """The reference: one sample at a time, on this machine."""
     out = tmp_path_factory.mktemp("serial") / "d"
-    result = run_cli("dataset", *TINY, "--count", str(COUNT), "--workers", "2", "--out", str(out))
+    result = run_cli("dataset", *TINY, "--count", str(COUNT), "--out", str(out))
     assert result.returncode == 0, result.stderr
     return out
 
