@@ -5,7 +5,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..model import rebar_tables
-from ..scene import generators
+from ..scene import bar_state, generators
 
 _DESIGNATIONS = [(d, d, f"{rebar_tables.BAR_SIZES[d].standard}, {rebar_tables.BAR_SIZES[d].diameter_mm} mm")
                  for d in rebar_tables.DESIGNATIONS]
@@ -85,6 +85,11 @@ class VIEW3D_PT_rebar_synth_generators(bpy.types.Panel):
             row.operator("rebar_synth.add_generator", text=kind.title()).kind = kind
         layout.operator("rebar_synth.make_rebar", icon="CURVE_PATH")
         obj = context.active_object
+        if obj is not None and bar_state.is_bar(obj):
+            edited = bar_state.is_edited(obj)
+            layout.label(text=f"{obj.name}: {'edited by hand, kept on rebuild' if edited else 'as generated'}",
+                         icon="GREASEPENCIL" if edited else "CHECKMARK")
+            obj = obj.parent  # a generator's bar shows its generator
         if not generators.is_generator(obj):
             layout.label(text="Select a generator to edit its parameters")
             return

@@ -117,6 +117,9 @@ def _bar_object(model: BarModel, detail: lod.Detail, group, identifiers, materia
     obj["rebar_designation"] = model.designation
     obj["rebar_level_of_detail"] = detail.level
     obj.pass_index = model.id  # the Object Index pass gives instance masks
+    from ..truth.labels import ROLE_CLASS  # scipy: imported on use, not at register time
+
+    obj["category_id"] = ROLE_CLASS[model.role]  # the semantic class, where BlenderProc's segmentation looks
     modifier = obj.modifiers.new(bar_state.MODIFIER, "NODES")
     modifier.node_group = group
     values = {

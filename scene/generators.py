@@ -23,7 +23,6 @@ from ..common.errors import UserError
 from ..model import appearance, layouts
 from ..model.spec import DEFAULT_GSD_MM, bar_models
 from . import bar_state, lighting
-from .build import bar_object_name, make_bar, make_ground
 
 KINDS = ("slab", "column", "beam", "wall")
 COLLECTION = "Rebar Synth Generators"
@@ -120,6 +119,8 @@ def ensure_environment(scene, around: bpy.types.Object) -> None:
     """Light and ground for generated bars, made once per scene (a Generate scene has its own)."""
     if scene.get(LOOK) or scene.get("rebar_synth_spec"):
         return
+    from .build import make_ground  # cv2 (AprilTag cards): imported on use, not at register time
+
     chosen = look(scene)
     scene[LOOK] = json.dumps(chosen)
     collection = _collection(scene, ENVIRONMENT)
@@ -137,6 +138,8 @@ def _overrides(props) -> dict:
 
 def rebuild(obj) -> str:
     """Rebuild the generator's untouched bars from its parameters; returns (and shows) its status line."""
+    from .build import bar_object_name, make_bar  # cv2 (AprilTag cards): imported on use, not at register time
+
     props = obj.rebar_generator
     try:
         spec = layouts.make_spec(props.kind, props.seed, _overrides(props))

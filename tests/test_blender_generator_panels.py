@@ -69,8 +69,13 @@ def test_the_generators_panel_offers_reset_edits_once_a_bar_is_edited_and_asks_n
     drawn = generators_panel(bpy)
     assert drawn.labels == ["Select a generator to edit its parameters"] and not drawn.props
     assert bpy.ops.rebar_synth.add_generator(kind="slab") == {"FINISHED"}
-    bpy.data.objects["Bar 01001"].location.z -= 0.01
+    bar = bpy.data.objects["Bar 01001"]
+    bar.location.z -= 0.01
     assert ("rebar_synth.reset_edits", {}) in generators_panel(bpy).operators
+    bpy.context.view_layer.objects.active = bar  # a generator's bar shows its state, then its generator
+    drawn = generators_panel(bpy)
+    assert drawn.labels[:2] == ["Bar 01001: edited by hand, kept on rebuild", "Rebar Slab: 16 bars"]
+    assert bar["category_id"] == 2  # main: BlenderProc's segmentation reads this property
 
 
 def test_the_add_menu_has_every_generator_and_make_rebar(ui):
@@ -105,3 +110,15 @@ def test_the_export_estimate_comes_from_the_measured_per_view_costs(ui):
     assert estimate_line(bpy.context.scene) == "48 views at 640x480: about 7 min on 2 cores " \
                                                "(costs measured at 1d7f6fc)"
 
+
+
+def test_registering_imports_neither_scipy_nor_cv2():
+    """The add-on registers fast: the generators' modules defer what only a rebuild or an export needs."""
+    import subprocess
+    import sys
+
+    code = ("import sys, bpy, rebar_synth; rebar_synth.register(); "
+            "print(sorted(m for m in ('scipy', 'cv2') if m in sys.modules))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines()[-1] == "[]"
