@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 EXIT_RECONSTRUCTION_FAILED = 3  # the CLI's exit for a sample whose reconstruction failed (a result)
+GRACE_S = 20.0  # a process stopped for its timeout has this long to clean up before it is killed
 
 
 def worker_command() -> list[str]:
@@ -51,8 +52,12 @@ def run_process(command: list[str], timeout: float | None = None) -> Finished:
     try:
         stdout, stderr = process.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
-        process.kill()
-        process.communicate()
+        process.terminate()  # as Ctrl-C: the sample removes its staging folder
+        try:
+            process.communicate(timeout=GRACE_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.communicate()
         return Finished(-1, "", f"stopped after {timeout:g} s (timeout)")
     finally:
         with _LOCK:
