@@ -44,6 +44,14 @@ def settings_to_spec(settings) -> dict:
         lighting_type={"SEED": None, "HDRI": "hdri", "SKY": "sky"}[settings.lighting])
 
 
+def edited_generated_bars() -> list:
+    """The bars of the last Generate that were edited by hand: what regenerating would replace."""
+    from ..scene import bar_state, build
+
+    collection = bpy.data.collections.get(build.BARS_COLLECTION)
+    return [o for o in (collection.objects if collection else ()) if bar_state.is_bar(o) and bar_state.is_edited(o)]
+
+
 class REBAR_OT_generate_scene(StageOperator, stage="generate"):
     """Build the rebar scene from the layout rule or spec file, replacing the previous one"""
 
@@ -52,10 +60,7 @@ class REBAR_OT_generate_scene(StageOperator, stage="generate"):
 
     def invoke(self, context, event):
         """The button asks before it replaces bars edited by hand (generators' bars are not replaced)."""
-        from ..scene import bar_state, build
-
-        collection = bpy.data.collections.get(build.BARS_COLLECTION)
-        edited = [o for o in (collection.objects if collection else ()) if bar_state.is_bar(o) and bar_state.is_edited(o)]
+        edited = edited_generated_bars()
         if not edited:
             return self.execute(context)
         return context.window_manager.invoke_confirm(

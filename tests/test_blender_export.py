@@ -188,3 +188,19 @@ def test_export_of_the_scene_blender_has_open_is_what_the_script_form_runs(ui, t
     finally:
         signal.signal(signal.SIGTERM, previous)
     assert set(np.unique(ply.read(tmp_path / "sample" / "points.ply")["instance"])) - {0} == ids
+
+
+def test_cameras_with_different_lenses_are_refused_in_one_line(ui):
+    bpy = ui
+    from rebar_synth.common.errors import UserError
+    from rebar_synth.scene import read_back
+
+    hand_edited_scene(bpy, views=2)
+    bpy.data.objects["View 0001"].data.lens = 50.0
+    with pytest.raises(UserError, match=r"^cameras: 'View 0001' has fx 88\.8889 px at 64x48 and 'View 0000' fx "
+                                        r"[\d.]+ px at 64x48; a sample has one camera model"):
+        read_back.scene_cameras(bpy.context.scene)
+    bpy.data.objects["View 0001"].data.lens = bpy.data.objects["View 0000"].data.lens
+    bpy.data.objects["View 0001"]["rebar_resolution"] = [128, 96]  # its own resolution
+    with pytest.raises(UserError, match="'View 0001' has fx [\\d.]+ px at 128x96"):
+        read_back.scene_cameras(bpy.context.scene)

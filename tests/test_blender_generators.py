@@ -276,3 +276,19 @@ def test_make_rebar_takes_a_mesh_polyline_in_its_edge_order(ui):
     select_only(bpy, fork)
     with pytest.raises(RuntimeError, match="'Fork' is no single polyline \\(vertex 0 joins 3 or more edges\\)"):
         bpy.ops.rebar_synth.make_rebar(designation="D10", role="main")
+
+
+def test_generate_asks_before_replacing_bars_edited_by_hand_and_leaves_generators_alone(ui):
+    bpy = ui
+    from rebar_synth.operators.generate import edited_generated_bars
+    from rebar_synth.scene import generators
+
+    slab = add(bpy, "slab", **SLAB)
+    settings = bpy.context.scene.rebar_synth.generate
+    settings.params_from_seed, settings.bars_x, settings.bars_y = False, 3, 3
+    assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+    assert edited_generated_bars() == []  # the button regenerates without asking
+    bpy.data.objects["Bar 00001"].location.z -= 0.01
+    assert [o.name for o in edited_generated_bars()] == ["Bar 00001"]  # the button asks (invoke_confirm) first
+    assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+    assert len(generators.bars_of(slab)) == 8  # a generator's bars are no part of the generated scene
