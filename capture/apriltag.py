@@ -178,20 +178,26 @@ def detect(image: np.ndarray, tag_id: int | None = None, srgb: bool = True) -> d
     small (+1.15 % scale error on the 640x480 slab before the edges were located
     in linear light).  ``False`` for images whose values are proportional to light.
     """
+    found, _ = detect_with_sizes(image, srgb)
+    return {k: v for k, v in found.items() if tag_id is None or k == tag_id}
+
+
+def detect_with_sizes(image: np.ndarray, srgb: bool = True) -> tuple[dict[int, np.ndarray], float]:
+    """Every tag in ``image`` (as ``detect``), and the widest square-ish candidate seen in pixels,
+    decoded or not: how close a capture came to resolving a tag it did not find."""
     gray = _gray_uint8(image)
     light = _SRGB_TO_LINEAR[gray] if srgb else gray.astype(np.float32)
     # Found and decoded in light too: the thin black border survives there (60 of 60 small sRGB
     # views against 59 of 60 in the codes).
-    corners, ids, _ = _detector().detectMarkers(np.rint(light).astype(np.uint8) if srgb else gray)
+    corners, ids, rejected = _detector().detectMarkers(np.rint(light).astype(np.uint8) if srgb else gray)
+    widest = max((float(np.max(np.linalg.norm(q.reshape(4, 2) - np.roll(q.reshape(4, 2), 1, axis=0), axis=1)))
+                  for q in list(corners) + list(rejected)), default=0.0)
     found: dict[int, np.ndarray] = {}
-    if ids is None:
-        return found
-    smooth = cv2.GaussianBlur(light, (0, 0), _PRE_BLUR_PX)
-    for quad, marker_id in zip(corners, ids.ravel()):
-        if tag_id is not None and int(marker_id) != tag_id:
-            continue
-        found[int(marker_id)] = _refine_corners(smooth, quad.reshape(4, 2).astype(np.float64)) + 0.5
-    return found
+    if ids is not None:
+        smooth = cv2.GaussianBlur(light, (0, 0), _PRE_BLUR_PX)
+        for quad, marker_id in zip(corners, ids.ravel()):
+            found[int(marker_id)] = _refine_corners(smooth, quad.reshape(4, 2).astype(np.float64)) + 0.5
+    return found, widest
 
 
 def _refine_corners(gray: np.ndarray, quad: np.ndarray) -> np.ndarray:
@@ -355,6 +361,8 @@ def scale_from_corners(corners_world: np.ndarray, size_m: float) -> float:
 
 # --- calibration ----------------------------------------------------------------------------
 
+OUTLIER_TIMES_MEDIAN = 3.0
+
 @dataclass
 class TagCalibration:
     """Result of ``calibrate``: multiply the reconstruction's coordinates by ``scale`` to get meters."""
@@ -417,13 +425,24 @@ def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: 
         if corners is not None:
             indices.append(index)
             observations.append((np.asarray(pose, dtype=float), corners))
+    return calibrate_observations(observations, indices, len(images), K, tag_id, size_m, min_views,
+                                  max_reprojection_px)
+
+
+def calibrate_observations(observations: list[tuple[np.ndarray, np.ndarray]], indices: list[int], images: int,
+                           K: np.ndarray, tag_id: int, size_m: float, min_views: int = 2,
+                           max_reprojection_px: float = 3.0) -> TagCalibration:
+    """``calibrate`` from detections made already: (camera_to_world, 4x2 corners in K's pixels) per view,
+    ``indices`` naming the views among ``images``."""
     if len(observations) < min_views:
-        raise TagNotFound(f"AprilTag {FAMILY} id {tag_id} was found in {len(observations)} of {len(images)} images; "
+        raise TagNotFound(f"AprilTag {FAMILY} id {tag_id} was found in {len(observations)} of {images} images; "
                           f"at least {min_views} views are needed to triangulate it")
 
     corners_model = triangulate(observations, K)
     errors = reprojection_rms(corners_model, observations, K)
-    good = errors <= max_reprojection_px
+    # Also far above the others: a view whose edge refinement failed keeps the detector's corners (off by
+    # up to a pixel; one such JPEG view among nine put the scale 0.9 % off), and pulls every corner.
+    good = (errors <= max_reprojection_px) & (errors <= max(OUTLIER_TIMES_MEDIAN * np.median(errors), 0.3))
     if not good.all() and good.sum() >= min_views:
         indices = [i for i, ok in zip(indices, good) if ok]
         observations = [o for o, ok in zip(observations, good) if ok]

@@ -17,7 +17,8 @@ from tqdm import tqdm
 
 from .parser import (EXTENSION_DIR, executor_options, forwarded_sample_arguments, make_spec_from_args, parse_params,
                      sample_options)
-from ..common.errors import UserError
+from .parser import photo_scan_options
+from ..common.errors import Unusable, UserError
 from ..formats import mesh_export, ply, scans
 from ..formats.staged import staged_file, staged_folder, write_text
 from ..inspection import instance_metrics
@@ -25,6 +26,7 @@ from ..inspection.prediction_files import prediction_from_instances
 from ..model import layouts, spec as spec_mod
 from ..model.appearance import hdri_files
 from ..pipeline.dataset import run_dataset
+from ..pipeline.photo_scan import reconstruct_photos
 from ..pipeline.sample import run_sample
 from ..pipeline.sweep import FACTORS, run_sweep, summary
 
@@ -193,10 +195,21 @@ def load_design(path: Path) -> dict:
 
 
 def cmd_inspect(args) -> int:
+    design = load_design(args.design)
+    report = _inspect_scan(design, args.design, _read_scan(args.scan, args, "--scan").points, args.scan, args.out,
+                           args, args.progress_file)
+    issues = report["issues"]
+    print(f"wrote {args.out}: {len(issues)} issue{'s' if len(issues) != 1 else ''}"
+          + "".join(f"\n  {issue['message']}" for issue in issues)
+          + "".join(f"\n  warning: {warning}" for warning in report.get("warnings", [])))
+    return 0
+
+
+def _inspect_scan(design: dict, design_path: Path, points: np.ndarray, scan_path: Path, out: Path, args,
+                  progress_file: Path | None = None) -> dict:
+    """report.json, point_status.npy and plan.png of one scan against the design, in ``out``; the report."""
     from ..inspection import design_check, report_plot  # scikit-learn: see the module docstring
 
-    design = load_design(args.design)
-    points = _read_scan(args.scan, args, "--scan").points
     tolerances = design_check.Tolerances(spacing_mm=args.spacing_tolerance_mm,
                                          spacing_ratio=args.spacing_tolerance_ratio,
                                          tie_share_of_member=args.tie_tolerance_share).check()
@@ -205,19 +218,69 @@ def cmd_inspect(args) -> int:
         def progress(what, share):
             bar.set_postfix_str(what)
             bar.update(int(share * 100) - bar.n)
-            if args.progress_file:
-                write_text(args.progress_file, json.dumps({"stage": what, "share": share}))
+            if progress_file:
+                write_text(progress_file, json.dumps({"stage": what, "share": share}))
 
         result = design_check.inspect(design, points, tolerances, candidates, args.register, progress)
-    report = {"design": str(args.design), "scan": str(args.scan)} | result.report
-    with staged_folder(args.out) as staging:
+    report = {"design": str(design_path), "scan": str(scan_path)} | result.report
+    with staged_folder(out) as staging:
         _write_json(staging / "report.json", report)
         np.save(staging / "point_status.npy", result.point_status)
         report_plot.plan_view(design, report, staging / "plan.png")
-    issues = report["issues"]
-    print(f"wrote {args.out}: {len(issues)} issue{'s' if len(issues) != 1 else ''}"
-          + "".join(f"\n  {issue['message']}" for issue in issues))
+    return report
+
+
+def cmd_reconstruct(args) -> int:
+    details = _reconstruct(args.images, args.out, photo_scan_options(args))
+    scale = details["scale"]
+    tags = "" if scale.get("spread_between_tags_pct") is None else \
+        f", tags agree within {scale['spread_between_tags_pct']:.2f} %"
+    edges = "" if scale.get("edge_spread_pct") is None else f" (edges within {scale['edge_spread_pct']:.2f} %{tags})"
+    print(f"wrote {args.out}: {details['points']:,} points from {details['sfm']['registered']} of "
+          f"{len(details['images'])} images, scale from {scale['source']}{edges}, reprojection "
+          f"{details['reprojection_error_px']:.2f} px, {sum(details['seconds'].values()):.0f} s"
+          + "".join(f"\n  warning: {warning}" for warning in details.get("warnings", [])))
     return 0
+
+
+def _reconstruct(images: Path, out: Path, options) -> dict:
+    with tqdm(desc="reconstruct", bar_format="{desc}: {elapsed} {postfix}", leave=False, disable=None) as bar:
+        return reconstruct_photos(images, out, options, progress=lambda what: bar.set_postfix_str(what))
+
+
+def cmd_survey(args) -> int:
+    """Each visit: reconstruct, inspect; then the tracking between the visits that gave a report."""
+    from ..inspection import design_check  # scikit-learn: see the module docstring
+
+    design = load_design(args.design)
+    options = photo_scan_options(args)
+    visits = sorted(args.visits, key=lambda path: path.name)
+    if len({v.name for v in visits}) < len(visits):
+        raise UserError("two visit folders share a name; allowed: one folder name per visit (its date)",
+                        field="--visits")
+    reports, names, failed = [], [], {}
+    for visit in visits:
+        folder = args.out / visit.name
+        try:
+            _reconstruct(visit, folder / "scan", options)
+        except Unusable as error:
+            failed[visit.name] = str(error)
+            print(f"{visit.name}: unusable: {error} (see {folder / 'scan' / 'reconstruction.json'})", file=sys.stderr)
+            continue
+        points = scans.read_scan(folder / "scan" / "points.ply").points
+        report = _inspect_scan(design, args.design, points, folder / "scan", folder / "report", args)
+        reports.append(report)
+        names.append(visit.name)
+        print(f"{visit.name}: {len(report['issues'])} issue{'s' if len(report['issues']) != 1 else ''}")
+    summary = {"visits": [v.name for v in visits], "inspected": names, "failed": failed}
+    if len(reports) >= 2:
+        summary["tracking"] = design_check.track(reports, names)
+        for step in summary["tracking"]["steps"]:
+            print(f"{step['from']} -> {step['to']}: {len(step['persisting'])} persisting, "
+                  f"{len(step['resolved'])} resolved, {len(step['new'])} new")
+    _write_json(args.out / "survey.json", summary)
+    print(f"wrote {args.out}: {len(names)} of {len(visits)} visits inspected")
+    return EXIT_UNUSABLE if failed else 0
 
 
 def _read_report(path: Path) -> tuple[dict, str]:
@@ -297,8 +360,8 @@ def cmd_bench(args) -> int:
     from ..bench import suites  # the benchmarks are a leaf: see the module docstring
 
     chosen = suites.ALL if args.suite == "all" else (args.suite,)
-    if args.size and args.suite not in ("tradeoffs", "scaleout"):
-        raise UserError("--quick and --size apply to --suite tradeoffs and scaleout", field="--size")
+    if args.size and args.suite not in ("tradeoffs", "scaleout", "photos"):
+        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout and photos", field="--size")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -310,10 +373,10 @@ def cmd_bench(args) -> int:
                    tradeoffs_size=args.size or "full", executor=executor)
         print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
         return 0
-    if args.suite == "scaleout":
+    if args.suite in ("scaleout", "photos"):
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
-                   scaleout_size=args.size or "full")
-        print(f"wrote the scaleout section of {args.out or args.benchmarks}")
+                   scaleout_size=args.size or "full", photos_size=args.size or "full")
+        print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
     suites.run(out, repeats=args.repeats, command=command, suites=chosen)
@@ -322,6 +385,6 @@ def cmd_bench(args) -> int:
 
 
 COMMANDS = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "sweep": cmd_sweep,
-            "evaluate": cmd_evaluate, "segment": cmd_segment, "inspect": cmd_inspect, "track": cmd_track,
+            "reconstruct": cmd_reconstruct, "survey": cmd_survey, "evaluate": cmd_evaluate, "segment": cmd_segment, "inspect": cmd_inspect, "track": cmd_track,
             "export-ifc": cmd_export_ifc, "export-mesh": cmd_export_mesh, "validate": cmd_validate,
             "bench": cmd_bench}

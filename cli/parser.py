@@ -19,6 +19,7 @@ from ..model import defects, layouts, spec as spec_mod
 from ..model.appearance import hdri_files
 from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
 from ..pipeline import quality_presets
+from ..pipeline.photo_scan import CAMERA_MODELS, PhotoScanOptions
 from ..pipeline.executors import CLUSTERS, DEFAULT_TIMEOUT_S, EXECUTORS, ExecutorOptions
 from ..pipeline.sample import MODES, SampleOptions
 from ..pipeline.storage import is_url, local_path
@@ -48,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _make_commands(commands)
     _inspect_commands(commands)
+    _photo_commands(commands)
     _bench_command(commands)
     return parser
 
@@ -167,13 +169,7 @@ def _inspect_commands(commands) -> None:
     ins.add_argument("--design", type=Path, required=True, help="design spec (.json) or IFC (.ifc)")
     ins.add_argument("--scan", type=Path, required=True, help=SCAN_FILES)
     ins.add_argument("--out", type=Path, required=True, help="report folder")
-    ins.add_argument("--spacing-tolerance-mm", type=float, default=15.0)
-    ins.add_argument("--spacing-tolerance-ratio", type=float, default=0.10)
-    ins.add_argument("--tie-tolerance-share", type=float, default=1 / 12, help="of the member's least dimension")
-    ins.add_argument("--diameters", default="auto",
-                     help="candidate sizes: auto (the design's series), cns, astm, or designations D10,D13,...")
-    ins.add_argument("--register", default="auto", choices=("auto", "always", "never"),
-                     help="register the scan to the design first (auto: when few points lie on design bars)")
+    _inspection_arguments(ins)
     ins.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
     _scan_arguments(ins, "--scan")
 
@@ -201,6 +197,121 @@ def _inspect_commands(commands) -> None:
     val.add_argument("--all", action="store_true", help="list every problem, one per line")
 
 
+def _inspection_arguments(parser) -> None:
+    """Tolerances, sizes and registration: what inspect and survey judge a scan by."""
+    parser.add_argument("--spacing-tolerance-mm", type=float, default=15.0,
+                        help="bar spacing tolerance floor in mm (default 15)")
+    parser.add_argument("--spacing-tolerance-ratio", type=float, default=0.10,
+                        help="bar spacing tolerance as a share of the design spacing (default 0.10; 0: a plain "
+                             "+- --spacing-tolerance-mm)")
+    parser.add_argument("--tie-tolerance-share", type=float, default=1 / 12, help="of the member's least dimension")
+    parser.add_argument("--diameters", default="auto",
+                        help="candidate sizes: auto (the design's series), cns, astm, or designations D10,D13,...")
+    parser.add_argument("--register", default="auto", choices=("auto", "always", "never"),
+                        help="register the scan to the design first (auto: unless nearly all rebar lies on "
+                             "design bars; a tilted result is rejected with a warning)")
+
+
+PHOTO_HELP = ("Photographs: JPEG, PNG or HEIC (with pillow-heif), any size, about 10 to several hundred, with an "
+              "AprilTag 36h11 of known size lying flat in view of at least two of them.  The focal length comes "
+              "from EXIF (35 mm equivalent, or focal length and sensor width) or --camera; SfM refines it with "
+              "a distortion model.  Exit 3, with SCAN/reconstruction.json saying what was found, when no scan "
+              "can be made (too few images registered, no tag, no focal length, blurred images).")
+
+
+def _photo_commands(commands) -> None:
+    """reconstruct and survey: a user's own photographs to a metric scan, and visits to reports."""
+    rec = commands.add_parser("reconstruct", help="a folder of photographs -> a metric scan (SfM, tag scale, MVS)",
+                              description="Writes SCAN/points.ply (metres, colours, Z up, origin at the tag), "
+                                          "SCAN/sparse (the COLMAP model) and SCAN/reconstruction.json.  "
+                                          + PHOTO_HELP)
+    rec.add_argument("--images", type=Path, required=True, help="folder of photographs (searched recursively)")
+    rec.add_argument("--out", type=Path, required=True, help="scan folder SCAN")
+    _photo_arguments(rec)
+
+    survey = commands.add_parser("survey", help="dated photo folders -> a scan and a report per visit, and "
+                                                "the issues tracked between visits",
+                                 description="For each visit folder (in name order: name them by date, e.g. "
+                                             "2026-03-02): reconstruct into OUT/<visit>/scan, inspect into "
+                                             "OUT/<visit>/report; then OUT/tracking.json.  " + PHOTO_HELP)
+    survey.add_argument("--design", type=Path, required=True, help="design spec (.json) or IFC (.ifc)")
+    survey.add_argument("--visits", type=Path, nargs="+", required=True, help="photo folders, one per visit")
+    survey.add_argument("--out", type=Path, required=True, help="survey folder")
+    _photo_arguments(survey)
+    _inspection_arguments(survey)
+
+
+def _photo_arguments(parser) -> None:
+    group = parser.add_argument_group("photographs")
+    group.add_argument("--apriltag-mm", help="black square of the tag(s) in mm: one size for every 36h11 tag "
+                                             "(80), or per id (0:80,1:120; several tags check each other)")
+    group.add_argument("--scale-points", help="instead of a tag: two sparse point ids and their distance in mm "
+                                              "(ID,ID,MM; ids from a first run's SCAN/sparse in COLMAP's GUI); up "
+                                              "from the dominant ground plane")
+    group.add_argument("--camera", help="overrides EXIF: FOCAL_MM,SENSOR_WIDTH_MM or FOCAL_PX")
+    group.add_argument("--camera-model", default="SIMPLE_RADIAL", choices=CAMERA_MODELS,
+                       help="distortion model refined by SfM (default SIMPLE_RADIAL; OPENCV for wide lenses)")
+    group.add_argument("--matcher", default="auto", choices=MATCHERS,
+                       help="feature matching (default auto: exhaustive up to 150 images, beyond sequential in "
+                            "EXIF time order)")
+    group.add_argument("--mapper", default="incremental", choices=MAPPERS)
+    group.add_argument("--max-image-size", type=int, default=1600,
+                       help="dense stereo works on images at most this many px on their long side (default 1600)")
+    group.add_argument("--min-registered", type=float, default=0.5,
+                       help="share of the images SfM must register (default 0.5)")
+    group.add_argument("--dense-backend", default="auto", choices=("auto", "cuda", "cpu"))
+    group.add_argument("--seed", type=int, default=0)
+
+
+def photo_scan_options(args):
+    return PhotoScanOptions(apriltag_mm=_tag_sizes(args.apriltag_mm), scale_points=_scale_points(args.scale_points),
+                            camera=_camera(args.camera), camera_model=args.camera_model,
+                            sfm=SfmOptions(matcher=args.matcher, mapper=args.mapper, seed=args.seed),
+                            max_image_size=args.max_image_size, min_registered=args.min_registered,
+                            dense_backend=args.dense_backend).check()
+
+
+def _numbers(text: str, separator: str, flag: str, allowed: str) -> list[float]:
+    try:  # float() of the user's text: the only ValueError this can catch is a malformed number
+        return [float(part) for part in text.split(separator)]
+    except ValueError:
+        raise UserError(f"{text!r} is not allowed; allowed: {allowed}", field=flag) from None
+
+
+def _tag_sizes(text: str | None) -> dict:
+    if text is None:
+        return {}
+    allowed = "a size in mm (80) or ID:MM pairs (0:80,1:120)"
+    if ":" not in text:
+        return {None: _numbers(text, ",", "--apriltag-mm", allowed)[0]}
+    sizes = {}
+    for item in text.split(","):
+        tag_id, _, size = item.partition(":")
+        if not tag_id.strip().isdigit():
+            raise UserError(f"{item!r} is not allowed; allowed: {allowed}", field="--apriltag-mm")
+        sizes[int(tag_id)] = _numbers(size, ",", "--apriltag-mm", allowed)[0]
+    return sizes
+
+
+def _scale_points(text: str | None) -> tuple | None:
+    if text is None:
+        return None
+    values = _numbers(text, ",", "--scale-points", "ID,ID,MM, e.g. 1204,3310,500")
+    if len(values) != 3 or not values[0].is_integer() or not values[1].is_integer() or values[2] <= 0:
+        raise UserError(f"{text!r} is not allowed; allowed: ID,ID,MM, e.g. 1204,3310,500", field="--scale-points")
+    return int(values[0]), int(values[1]), values[2]
+
+
+def _camera(text: str | None) -> tuple | None:
+    if text is None:
+        return None
+    values = _numbers(text, ",", "--camera", "FOCAL_MM,SENSOR_WIDTH_MM (4.25,5.6) or FOCAL_PX (3100)")
+    if len(values) not in (1, 2) or min(values) <= 0:
+        raise UserError(f"{text!r} is not allowed; allowed: FOCAL_MM,SENSOR_WIDTH_MM (4.25,5.6) or FOCAL_PX (3100)",
+                        field="--camera")
+    return tuple(values)
+
+
 def _bench_command(commands) -> None:
     bench = commands.add_parser("bench", help="measure build time, memory and vertices; write BENCHMARKS.md")
     bench.add_argument("--out", type=Path, help="the report (default BENCHMARKS.md); with --suite tradeoffs, "
@@ -209,18 +320,20 @@ def _bench_command(commands) -> None:
     bench.add_argument("--benchmarks", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md",
                        help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "tradeoffs", "scaleout"),
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "photos", "tradeoffs",
+                                            "scaleout"),
                        default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
                             "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
-                            "inspect: segmentation, diameters and spacings against the truth; tradeoffs: speed "
+                            "inspect: segmentation, diameters and spacings against the truth; photos: reconstruct from "
+                            "phone-like JPEGs, then inspect, no truth used; tradeoffs: speed "
                             "against accuracy over modes, presets, views and levels of detail; scaleout: samples "
-                            "per hour, local against Dask, 1 and 2 workers, projected to more (these two not in all)")
+                            "per hour, local against Dask, 1 and 2 workers, projected to more (these three not in all)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")
-    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, or scaleout samples "
-                                                                        "(default full)")
+    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, scaleout samples or "
+                                                                        "photos scenes (default full)")
     _executor_arguments(bench, "with --suite tradeoffs: where its runs run")
 
 

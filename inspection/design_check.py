@@ -37,9 +37,24 @@ SAME_SIZE_MM = 1.0  # JIS D29 (28.6) and CNS D29 (28.7) are one size
 MATCH_STATION_M = 0.02
 # Of the points the segmenter calls rebar, this share within IN_FRAME_M of a design bar: the scan is in
 # the design's frame already.  Rebar points, not all points: a photogrammetric scan is mostly ground.
-IN_FRAME_SHARE = 0.5
+# Below IN_FRAME_SHARE auto registers; the registered frame is kept only where it puts clearly more rebar on
+# the design (REGISTRATION_GAIN) and stays upright: scans are Z-up by contract (--up, a tag's normal), and a
+# slab's two layers fit nearly as well upside down (a walk capture was turned over and 3.4 degrees round).
+IN_FRAME_SHARE = 0.9
+NEAR_FRAME_SHARE = 0.5
+REGISTRATION_GAIN = 0.05
+MAX_TILT_DEG = 10.0
+POOR_FIT_RMSE_MM = 10.0  # a registered scan farther than this (RMS, capped) from the design: flagged
 MIN_REGISTRATION_POINTS = 100
 IN_FRAME_M = 0.005
+# A size other than the design's is an issue only where the data carry it: most sections vote for it and the
+# least-squares circles name it too.  Short, sparse or noisy lines (a low-resolution photogrammetric cloud
+# voted D10, D16 and D32 for one slab's D13 bars) are reported as uncertain, with their evidence, not as issues.
+MIN_DIAMETER_VOTE_SHARE = 0.6
+SEEN_REACH_M = 0.05  # a design bar counts as in view where scan points lie this close to its centreline
+MIN_SEEN_SHARE = 0.5  # of its stations: below, a bar with no line is "not seen", not "missing"
+TOLERANCE_FLAGS = {"spacing_mm": "--spacing-tolerance-mm", "spacing_ratio": "--spacing-tolerance-ratio",
+                   "tie_share_of_member": "--tie-tolerance-share", "match_distance_m": "tolerances.match_distance_m"}
 
 
 @dataclass(frozen=True)
@@ -50,12 +65,19 @@ class Tolerances:
     match_distance_m: float = 0.1  # a measured line farther than this from every design bar is unmatched
 
     def check(self) -> "Tolerances":
-        for name, low, high in (("spacing_mm", 0.0, 1000.0), ("spacing_ratio", 0.0, 1.0),
-                                ("tie_share_of_member", 0.0, 1.0), ("match_distance_m", 0.001, 1.0)):
+        """A ratio of 0 is a plain +- spacing_mm tolerance; a 0 mm floor leaves the ratio alone."""
+        for name, low, high, low_allowed in (("spacing_mm", 0.0, 1000.0, True), ("spacing_ratio", 0.0, 1.0, True),
+                                             ("tie_share_of_member", 0.0, 1.0, False),
+                                             ("match_distance_m", 0.001, 1.0, False)):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not low < value <= high:
-                raise UserError(f"{value!r} is not allowed; allowed: {low} < value <= {high}",
-                                field=f"tolerances.{name}")
+            above = low <= value if low_allowed else low < value
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (above and value <= high):
+                sign = "<=" if low_allowed else "<"
+                raise UserError(f"{value!r} is not allowed; allowed: {low:g} {sign} value <= {high:g}",
+                                field=TOLERANCE_FLAGS[name])
+        if self.spacing_mm == 0 and self.spacing_ratio == 0:
+            raise UserError("0 mm with --spacing-tolerance-ratio 0 leaves no tolerance; allowed: a tolerance in mm "
+                            "> 0, or a ratio > 0", field="--spacing-tolerance-mm")
         return self
 
     def spacing_tolerance_mm(self, design_mm: float, kind: str, member_mm: float) -> float:
@@ -101,6 +123,7 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
     laps.lap("segmentation")
     report_progress("registration", 0.25)
     points, registration = _register(points, seg.instance > 0, models, register)
+    seen = _seen_shares(models, points)
     laps.lap("registration")
     order = np.argsort(seg.line, kind="stable")
     bounds = np.searchsorted(seg.line[order], np.arange(len(seg.lines) + 2))
@@ -112,13 +135,14 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
             lines.append(measured)
     laps.lap("diameters")
     _match(lines, models, tolerances.match_distance_m)
-    bars = _bar_results(models, lines)
+    bars = _bar_results(models, lines, seen)
     spacings = _spacing_results(models, lines, tolerances)
     laps.lap("comparison")
     report_progress("report", 0.95)
-    issues = _issues(bars, spacings)
+    issues = _issues(bars, spacings, {line.id: line for line in lines})
     report = {
         "registration": registration,
+        "warnings": registration.get("warnings", []),
         "tolerances": asdict(tolerances),
         "candidates": [name for name, _ in chosen],
         "segmentation": {"bar_instances": len(seg.scores), "line_instances": len(seg.lines),
@@ -147,72 +171,111 @@ def _point_status(point_line: np.ndarray, lines: list[MeasuredLine], issues: lis
 def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tuple[np.ndarray, dict]:
     rebar = points[on_rebar]
     enough = len(rebar) >= MIN_REGISTRATION_POINTS
-    judged = rebar if enough else points
-    sample = judged[np.random.default_rng(0).choice(len(judged), min(len(judged), 20_000), replace=False)]
-    near = float((np.abs(BarDistance(models).query(sample, exact_within=IN_FRAME_M)[1]) < IN_FRAME_M).mean())
+    distance = BarDistance(models)
+    near = _share_on_design(rebar if enough else points, distance)
+    record = {"registered": False, "rebar_share_on_design_bars": round(near, 4), "rebar_points": int(len(rebar)),
+              "warnings": []}
     if mode == "never" or (mode == "auto" and (near >= IN_FRAME_SHARE or not enough)):
         # auto with too little steel to register on: inspect as it is, and the report says so
-        return points, {"registered": False, "rebar_share_on_design_bars": round(near, 4),
-                        "rebar_points": int(len(rebar))}
+        record["decision"] = "in the design's frame already" if enough else "too little steel to register on"
+        return points, record
     if not enough:
         raise TooLittleSteel(f"the scan holds {len(rebar)} rebar points, too few to register it to the design "
                              f"(--register always needs {MIN_REGISTRATION_POINTS})")
-    surface = sample_surface(models, density_per_m2=2e5, rng=np.random.default_rng(0)).points
+    # Mostly on the design already: refined from where it is, no search (a site slab's search takes a minute).
+    matrix, fit = _best_registration(rebar, models, search=mode == "always" or near < NEAR_FRAME_SHARE)
+    moved = transform_points(matrix, points)
+    after = _share_on_design(moved[on_rebar], distance)
+    record.update(fit, rebar_share_after=round(after, 4))
+    if fit["tilt_deg"] > MAX_TILT_DEG:
+        record["warnings"].append(f"registration rejected: it tilts the scan {fit['tilt_deg']:.1f} degrees "
+                                  f"(upside down or on its side; allowed {MAX_TILT_DEG:g}), RMSE "
+                                  f"{fit['fine_rmse_mm']:.1f} mm; inspected as it is")
+        record["decision"] = "rejected: tilted"
+        return points, record
+    if mode == "auto" and after < near + REGISTRATION_GAIN:
+        record["decision"] = "kept the scan's frame: registration put no more rebar on the design"
+        return points, record
+    if fit["fine_rmse_mm"] > POOR_FIT_RMSE_MM:
+        record["warnings"].append(f"registration is poor: RMSE {fit['fine_rmse_mm']:.1f} mm to the design "
+                                  f"(over {POOR_FIT_RMSE_MM:g} mm); issues may be registration errors")
+    record.update(registered=True, decision="registered")
+    return moved, record
+
+
+def _share_on_design(points: np.ndarray, distance: BarDistance) -> float:
+    sample = points[np.random.default_rng(0).choice(len(points), min(len(points), 20_000), replace=False)]
+    return float((np.abs(distance.query(sample, exact_within=IN_FRAME_M)[1]) < IN_FRAME_M).mean())
+
+
+def _best_registration(rebar: np.ndarray, models, search: bool = True) -> tuple[np.ndarray, dict]:
+    """The scan's own frame and (``search``) upright coarse starts, each refined by ICP; the best refined
+    finely."""
+    surface = _design_surface(models)
+    tree = cKDTree(surface)
+    coarse_surface = surface[::COARSE_SURFACE_STEP]  # the coarse starts need the shape, not every sample
+    coarse_tree = cKDTree(coarse_surface)
     rng = np.random.default_rng(0)
     probe = rebar[rng.choice(len(rebar), min(len(rebar), 4000), replace=False)]
     scored = []
-    for start in _coarse_starts(rebar, surface):
-        matrix = _icp(probe, surface, start, (0.1, 0.03))
-        scored.append((_rmse(transform_points(matrix, probe), surface), matrix, start))
-    _, matrix, start = min(scored, key=lambda item: item[0])
+    for start in [np.hstack([np.eye(3), np.zeros((3, 1))])] + (_coarse_starts(rebar, surface) if search else []):
+        matrix = _icp(probe, coarse_surface, start, (0.1, 0.03), coarse_tree)
+        scored.append((_rmse(transform_points(matrix, probe), tree), _turn_from_identity_deg(matrix), matrix, start))
+    # A grid fits itself turned by a half or quarter turn nearly as well: of the starts that fit about as
+    # well as the best, the one that turns the scan least is the scan's own orientation.
+    best = min(item[0] for item in scored)
+    _, _, matrix, start = min((item for item in scored if item[0] <= 1.1 * best + 0.5e-3), key=lambda item: item[1])
     fine = rebar[rng.choice(len(rebar), min(len(rebar), 40_000), replace=False)]
-    matrix = _icp(fine, surface, matrix, (0.02, 0.008, 0.004))
-    return transform_points(matrix, points), {
-        "registered": True, "rebar_share_on_design_bars": round(near, 4),
-        "coarse_rmse_mm": round(_rmse(transform_points(start, fine), surface) * 1000, 2),
-        "fine_rmse_mm": round(_rmse(transform_points(matrix, fine), surface) * 1000, 2),
-        "scan_to_design": np.round(matrix, 9).tolist()}
+    matrix = _icp(fine, surface, matrix, (0.02, 0.008, 0.004), tree)
+    turn = np.degrees(np.arctan2(matrix[1, 0], matrix[0, 0]))
+    return matrix, {"coarse_rmse_mm": round(_rmse(transform_points(start, fine), tree) * 1000, 2),
+                    "fine_rmse_mm": round(_rmse(transform_points(matrix, fine), tree) * 1000, 2),
+                    "tilt_deg": round(float(np.degrees(np.arccos(np.clip(matrix[2, 2], -1.0, 1.0)))), 3),
+                    "turn_deg": round(float(turn), 3), "scan_to_design": np.round(matrix, 9).tolist()}
 
 
-def _icp(points: np.ndarray, surface: np.ndarray, start: np.ndarray, reaches) -> np.ndarray:
+COARSE_SURFACE_STEP = 4
+MAX_SURFACE_SAMPLES = 600_000  # the design's surface for ICP: dense on small members, bounded on site slabs
+
+
+def _design_surface(models) -> np.ndarray:
+    area = sum(2 * np.pi * m.radius * np.linalg.norm(np.diff(m.points, axis=0), axis=1).sum() for m in models)
+    density = min(2e5, MAX_SURFACE_SAMPLES / max(area, 1e-9))
+    return sample_surface(models, density_per_m2=density, rng=np.random.default_rng(0)).points
+
+
+def _turn_from_identity_deg(matrix: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(matrix[:, :3]) - 1) / 2, -1.0, 1.0))))
+
+
+def _icp(points: np.ndarray, surface: np.ndarray, start: np.ndarray, reaches, tree: cKDTree) -> np.ndarray:
     matrix = start
     for reach in reaches:
-        step, _ = icp_refine(transform_points(matrix, points), surface, max_distance_m=reach, iterations=30)
+        step, _ = icp_refine(transform_points(matrix, points), surface, max_distance_m=reach, iterations=30,
+                             tree=tree)
         matrix = _compose(step, matrix)
     return matrix
 
 
-def _rmse(points: np.ndarray, surface: np.ndarray, cap: float = 0.05) -> float:
+def _rmse(points: np.ndarray, tree: cKDTree, cap: float = 0.05) -> float:
     """Root mean square distance to the design's surface, each capped (unmodelled points count, not dominate)."""
-    return float(np.sqrt(np.mean(np.minimum(_nearest(points, surface), cap) ** 2)))
+    return float(np.sqrt(np.mean(np.minimum(tree.query(points, workers=-1)[0], cap) ** 2)))
 
 
 def _coarse_starts(source: np.ndarray, target: np.ndarray, turns: int = 12) -> list[np.ndarray]:
-    """Centroids matched, principal axes aligned, then turned about the thinnest axis in 30-degree
-    steps, both ways up: a square mesh's principal axes in its plane are arbitrary."""
-    def frame(p):
-        centre = p.mean(0)
-        axes = np.linalg.eigh(np.cov((p - centre).T))[1][:, ::-1]
-        return centre, axes * np.sign(np.linalg.det(axes))
-
-    cs, axes_s = frame(source)
-    ct, axes_t = frame(target)
+    """Centroids matched, then turned about the vertical in 30-degree steps, upright only: scans are
+    Z-up (--up), and a square mesh's principal axes in its plane are arbitrary anyway."""
+    cs, ct = source.mean(0), target.mean(0)
     starts = []
-    for flip in (np.diag([1.0, 1, 1]), np.diag([1.0, -1, -1])):
-        for k in range(turns):
-            c, s = np.cos(2 * np.pi * k / turns), np.sin(2 * np.pi * k / turns)
-            turn = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-            rotation = axes_t @ turn @ flip @ axes_s.T
-            starts.append(np.hstack([rotation, (ct - rotation @ cs)[:, None]]))
+    for k in range(turns):
+        c, s = np.cos(2 * np.pi * k / turns), np.sin(2 * np.pi * k / turns)
+        rotation = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+        starts.append(np.hstack([rotation, (ct - rotation @ cs)[:, None]]))
     return starts
 
 
 def _compose(step: np.ndarray, matrix: np.ndarray) -> np.ndarray:
     return np.hstack([step[:, :3] @ matrix[:, :3], (step[:, :3] @ matrix[:, 3] + step[:, 3])[:, None]])
-
-
-def _nearest(points: np.ndarray, surface: np.ndarray) -> np.ndarray:
-    return cKDTree(surface).query(points, workers=-1)[0]
 
 
 # ---------------------------------------------------------------- measuring
@@ -325,14 +388,28 @@ def same_size(a: str, b: str) -> bool:
     return sa is not None and sb is not None and abs(sa.diameter_mm - sb.diameter_mm) < SAME_SIZE_MM
 
 
-def _bar_results(models, lines: list[MeasuredLine]) -> list[dict]:
+def _seen_shares(models, points: np.ndarray) -> dict[int, float]:
+    """Per design bar, the share of its centreline's stations with scan points (any) within SEEN_REACH_M:
+    what the capture saw there, steel or ground.  A bar absent from a region the cameras saw leaves the
+    ground or its neighbours in view; one never in view leaves nothing."""
+    tree = cKDTree(points[:: max(1, len(points) // 400_000)])
+    shares = {}
+    for model in models:
+        stations = polyline(list(model.pieces), MATCH_STATION_M, 1e-4)
+        hits = tree.query_ball_point(stations, SEEN_REACH_M, return_length=True)
+        shares[model.id] = float(np.mean(hits > 0)) if len(stations) else 0.0
+    return shares
+
+
+def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, float]) -> list[dict]:
     results = []
     for model in models:
         mine = [line for line in lines if line.bar == model.id]
         record = {"id": model.id, "role": model.role, "designation": model.designation,
-                  "lines": [line.id for line in mine]}
+                  "lines": [line.id for line in mine], "seen_share": round(seen.get(model.id, 0.0), 3)}
         if not mine:
-            record.update(status="missing", measured=None)
+            record.update(status="missing" if seen.get(model.id, 0.0) >= MIN_SEEN_SHARE else "not_seen",
+                          measured=None)
         else:
             votes: dict[str, int] = {}
             for line in mine:
@@ -342,12 +419,20 @@ def _bar_results(models, lines: list[MeasuredLine]) -> list[dict]:
             lsq_mm = float(np.median([line.diameter.diameter_lsq_mm for line in mine]))
             record["measured"] = {"hough": hough, "hough_vote_share": round(votes[hough] / sum(votes.values()), 3),
                                   "lsq_mm": round(lsq_mm, 2), "lsq": dia.nearest_designation(lsq_mm, [
-                                      (name, size) for name, size in _series_of(hough)])}
-            record["status"] = "ok" if same_size(hough, model.designation) else "wrong_diameter"
+                                      (name, size) for name, size in _series_of(hough)]),
+                                  "points": sum(line.points for line in mine), "slices": sum(votes.values())}
+            record["status"] = _diameter_status(record["measured"], model.designation)
         if model.role == "chair":  # supports, not designed reinforcement: reported, never an issue
             record["status"] = "not_inspected"
         results.append(record)
     return results
+
+
+def _diameter_status(measured: dict, designation: str) -> str:
+    if same_size(measured["hough"], designation):
+        return "ok"
+    supported = measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE and same_size(measured["lsq"], measured["hough"])
+    return "wrong_diameter" if supported else "diameter_uncertain"
 
 
 def _series_of(designation: str) -> list[tuple[str, float]]:
@@ -366,16 +451,19 @@ def _spacing_results(models, lines: list[MeasuredLine], tolerances: Tolerances) 
         for (a, b), design_m in designed.items():
             member_mm = _member_size_mm(by_id[a]) if kind == "tie" else 0.0
             tolerance_mm = tolerances.spacing_tolerance_mm(design_m * 1000, kind, member_mm)
-            measured = spacing.mean_spacing([l.piece for l in lines if l.bar == a],
-                                            [l.piece for l in lines if l.bar == b])
+            lines_a, lines_b = [l for l in lines if l.bar == a], [l for l in lines if l.bar == b]
+            found = spacing.measured_spacing([l.piece for l in lines_a], [l.piece for l in lines_b])
             record = {"bars": [a, b], "kind": kind, "design_mm": round(design_m * 1000, 2),
-                      "tolerance_mm": round(tolerance_mm, 2)}
-            if measured is None:
-                record.update(measured_mm=None, error_mm=None, status="not_measured")
+                      "tolerance_mm": round(tolerance_mm, 2), "lines": [[l.id for l in lines_a],
+                                                                        [l.id for l in lines_b]]}
+            if found is None:
+                record.update(measured_mm=None, error_mm=None, overlap_m=None, status="not_measured")
             else:
-                error_mm = (measured - design_m) * 1000
-                record.update(measured_mm=round(measured * 1000, 2), error_mm=round(error_mm, 2),
-                              status="ok" if abs(error_mm) <= tolerance_mm else "out_of_tolerance")
+                measured_mm = round(found[0] * 1000, 2)
+                # Judged on the values the report prints, so a spacing shown at the limit is within it.
+                error_mm = round(measured_mm - record["design_mm"], 2)
+                record.update(measured_mm=measured_mm, error_mm=error_mm, overlap_m=round(found[1], 3),
+                              status="ok" if abs(error_mm) <= record["tolerance_mm"] else "out_of_tolerance")
             results.append(record)
     return results
 
@@ -386,26 +474,52 @@ def _member_size_mm(tie) -> float:
     return float(extent[1] * 1000)
 
 
-def _issues(bars: list[dict], spacings: list[dict]) -> list[dict]:
+def _issues(bars: list[dict], spacings: list[dict], lines: dict[int, MeasuredLine]) -> list[dict]:
+    """Every issue with the evidence it rests on: the lines and their points, the fitted circles, the
+    measured and designed values.  A bar never in view is not an issue: it is listed as not_seen."""
     issues = []
     for bar in bars:
         if bar["status"] == "missing":
             issues.append({"key": f"missing:{bar['id']}", "kind": "missing_bar", "bars": [bar["id"]],
                            "design": bar["designation"], "measured": None,
-                           "message": f"bar {bar['id']} ({bar['designation']}, {bar['role']}) was not found"})
+                           "evidence": {"lines": [], "seen_share": bar["seen_share"]},
+                           "message": f"bar {bar['id']} ({bar['designation']}, {bar['role']}) was not found, "
+                                      f"though {bar['seen_share']:.0%} of it was in view"})
         elif bar["status"] == "wrong_diameter":
+            measured = bar["measured"]
             issues.append({"key": f"diameter:{bar['id']}", "kind": "wrong_diameter", "bars": [bar["id"]],
-                           "design": bar["designation"], "measured": bar["measured"]["hough"],
-                           "message": f"bar {bar['id']} is {bar['measured']['hough']}, designed "
-                                      f"{bar['designation']}"})
+                           "design": bar["designation"], "measured": measured["hough"],
+                           "evidence": {"lines": [_circle_evidence(lines[i]) for i in bar["lines"]],
+                                        "points": measured["points"], "slices": measured["slices"],
+                                        "hough_vote_share": measured["hough_vote_share"],
+                                        "lsq_mm": measured["lsq_mm"]},
+                           "message": f"bar {bar['id']} is {measured['hough']} ({measured['hough_vote_share']:.0%} "
+                                      f"of {measured['slices']} sections, LSQ {measured['lsq_mm']:g} mm over "
+                                      f"{measured['points']:,} points), designed {bar['designation']}"})
     for item in spacings:
         if item["status"] == "out_of_tolerance":
             a, b = item["bars"]
             issues.append({"key": f"spacing:{a}-{b}", "kind": f"{item['kind']}_spacing", "bars": [a, b],
                            "design": item["design_mm"], "measured": item["measured_mm"],
-                           "message": f"spacing of bars {a} and {b} is {item['measured_mm']:.1f} mm, designed "
-                                      f"{item['design_mm']:.1f} +- {item['tolerance_mm']:.1f} mm"})
+                           "evidence": {"lines": item["lines"], "overlap_m": item["overlap_m"],
+                                        "error_mm": item["error_mm"], "tolerance_mm": item["tolerance_mm"],
+                                        "points": sum(lines[i].points for side in item["lines"] for i in side)},
+                           "message": f"spacing of bars {a} and {b} is {item['measured_mm']:g} mm, designed "
+                                      f"{item['design_mm']:g} +- {item['tolerance_mm']:g} mm (over "
+                                      f"{item['overlap_m']:.2f} m)"})
     return issues
+
+
+def _circle_evidence(line: MeasuredLine) -> dict:
+    """A line's fitted circles: the median slice circle's centre (3D) and diameter, and its points."""
+    trusted = [s for s in line.diameter.slices if not s.runaway] or line.diameter.slices
+    middle = trusted[len(trusted) // 2]
+    return {"line": line.id, "points": line.points, "slices": len(line.diameter.slices),
+            "runaway_slices": sum(s.runaway for s in line.diameter.slices),
+            "hough": line.diameter.designation_hough, "lsq_mm": round(line.diameter.diameter_lsq_mm, 2),
+            "circle": {"centre_m": np.round(middle.centre_3d, 5).tolist(), "diameter_mm": round(middle.lsq.diameter_mm, 2),
+                       "rms_mm": round(middle.lsq.rms_m * 1000, 3) if np.isfinite(middle.lsq.rms_m) else None,
+                       "inliers": middle.lsq.inliers}}
 
 
 def _line_record(line: MeasuredLine) -> dict:
@@ -413,6 +527,7 @@ def _line_record(line: MeasuredLine) -> dict:
     return {"id": line.id, "points": line.points, "bar": line.bar, "match_distance_mm": line.match_distance_mm,
             "hough": d.designation_hough, "hough_vote_share": round(d.vote_share, 3),
             "lsq_mm": round(d.diameter_lsq_mm, 2), "slices": len(d.slices),
+            "runaway_slices": sum(s.runaway for s in d.slices),
             "start_m": np.round(line.piece.start, 5).tolist(), "end_m": np.round(line.piece.end, 5).tolist()}
 
 

@@ -65,6 +65,14 @@ _PEAKS_REFINED = 4  # accumulator peaks whose inliers are counted exactly
 _LSQ_F_SCALE_M = 0.5e-3  # residual scale past which the robust loss stops trusting a point
 _LSQ_INLIER_M = 1.5e-3  # three loss scales
 _LSQ_REFITS = 2
+# A slice's least-squares circle is trusted only near the Hough circle it started from: a fit on a
+# short or cluttered arc can run away (diameters of 1e10 mm were seen on site-size depth clouds),
+# and one such centre used to tip the whole bar's axis.  Beyond these bounds the Hough circle stands.
+_RUNAWAY_RADIUS_SHARE = 0.5  # |r_lsq - r_hough| above this share of r_hough
+_RUNAWAY_CENTRE_SHARE = 0.75  # |c_lsq - c_hough| above this share of r_hough
+_AXIS_MIN_REACH_M = 1.0e-3  # slice centres within this of the axis always count as on it
+_AXIS_MAX_TURN_DEG = 10.0  # a refitted axis turned further than this from the points' own is not believed
+MAX_SLICES = 30  # a long bar is sliced into at most this many sections: enough for the vote and the axis
 
 
 @dataclass
@@ -93,7 +101,8 @@ class SliceResult:
     n_points: int
     hough: HoughResult
     lsq: CircleFit
-    centre_3d: np.ndarray  # (3,) LSQ circle centre lifted back into 3D
+    centre_3d: np.ndarray  # (3,) circle centre lifted back into 3D (LSQ's, or Hough's where LSQ ran away)
+    runaway: bool = False  # the LSQ fit left the Hough circle's neighbourhood and was not used
 
 
 @dataclass
@@ -405,16 +414,29 @@ def _fit_line_3d(centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return origin, _canonical_sign(vt[0])
 
 
-def _robust_line_3d(centres: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Line through the slice centres, refitted without slices far off it (a crossing bar, a bad arc)."""
-    origin, direction = _fit_line_3d(centres)
-    if len(centres) < 4:
-        return origin, direction
-    offsets = centres - origin
-    distance = np.linalg.norm(offsets - np.outer(offsets @ direction, direction), axis=1)
-    scale = 1.4826 * np.median(distance)
-    keep = distance <= max(3 * scale, 0.2e-3)
-    return _fit_line_3d(centres[keep]) if keep.sum() >= 2 else (origin, direction)
+def _distance_to_line(points: np.ndarray, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    offsets = points - origin
+    return np.linalg.norm(offsets - np.outer(offsets @ direction, direction), axis=1)
+
+
+def _robust_line_3d(centres: np.ndarray, prior_origin: np.ndarray,
+                    prior_direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Line through the slice centres, without the slices far off it (a crossing bar, a bad arc).
+
+    The outliers are judged against the axis the slices were cut across, not against a first fit
+    through all centres: one centre metres away turns such a fit towards itself, and every other
+    slice then looks like the outlier.  Twice: the second pass judges against the first fit."""
+    origin, direction = prior_origin, prior_direction
+    for _ in range(2):
+        distance = _distance_to_line(centres, origin, direction)
+        typical = np.median(distance)
+        keep = distance <= typical + max(3 * 1.4826 * np.median(np.abs(distance - typical)), _AXIS_MIN_REACH_M)
+        if keep.sum() < 2:
+            break
+        origin, direction = _fit_line_3d(centres[keep])
+    if abs(direction @ prior_direction) < np.cos(np.radians(_AXIS_MAX_TURN_DEG)):
+        return prior_origin, prior_direction
+    return origin, direction
 
 
 def _inspect_slices(points, origin, direction, u, v, candidates, slice_length_m) -> list[SliceResult]:
@@ -424,9 +446,18 @@ def _inspect_slices(points, origin, direction, u, v, candidates, slice_length_m)
         hough = classify_hough(section, candidates)
         # The Hough circle ignores outliers, so starting there keeps LSQ in the bar's basin.
         lsq = fit_circle_lsq(section, initial=(hough.centre, hough.diameter_mm / 2000.0))
-        centre_3d = origin + station * direction + lsq.centre[0] * u + lsq.centre[1] * v
-        results.append(SliceResult(station, len(section), hough, lsq, centre_3d))
+        runaway = _ran_away(lsq, hough)
+        centre = hough.centre if runaway else lsq.centre
+        centre_3d = origin + station * direction + centre[0] * u + centre[1] * v
+        results.append(SliceResult(station, len(section), hough, lsq, centre_3d, runaway))
     return results
+
+
+def _ran_away(lsq: CircleFit, hough: HoughResult) -> bool:
+    radius = hough.diameter_mm / 2000.0
+    return not (np.all(np.isfinite(lsq.centre)) and np.isfinite(lsq.radius_m)
+                and abs(lsq.radius_m - radius) <= _RUNAWAY_RADIUS_SHARE * radius
+                and np.linalg.norm(lsq.centre - hough.centre) <= _RUNAWAY_CENTRE_SHARE * radius)
 
 
 def _majority(slices: Sequence[SliceResult], diameter_lsq_mm: float) -> tuple[str | None, float]:
@@ -458,18 +489,22 @@ def inspect_line(points: np.ndarray, candidates: CandidateSpec = CANDIDATE_SETS[
     if len(points) < MIN_SLICE_POINTS:
         raise ValueError(f"a line instance needs at least {MIN_SLICE_POINTS} points, got {len(points)}")
     origin, direction, u, v = axis_frame(points)
+    extent = np.ptp((points - origin) @ direction)
+    slice_length_m = max(slice_length_m, extent / MAX_SLICES)
     slices: list[SliceResult] = []
     for _ in range(max(1, axis_iterations)):
         slices = _inspect_slices(points, origin, direction, u, v, candidates, slice_length_m)
         if len(slices) < 2:
             break
-        origin, direction = _robust_line_3d(np.array([s.centre_3d for s in slices]))
+        origin, direction = _robust_line_3d(np.array([s.centre_3d for s in slices]), origin, direction)
         u, v = _perpendicular_basis(direction)
     if len(slices) == 1:
         origin = slices[0].centre_3d  # one circle fixes a point of the axis, PCA its direction
     for s in slices:
         s.station_m = float((s.centre_3d - origin) @ direction)
-    diameter_mm = float(np.median([s.lsq.diameter_mm for s in slices])) if slices else float("nan")
+    # Slices whose LSQ fit ran away measure nothing; where every one did, the Hough sizes stand in.
+    trusted = [s.lsq.diameter_mm for s in slices if not s.runaway] or [s.hough.diameter_mm for s in slices]
+    diameter_mm = float(np.median(trusted)) if slices else float("nan")
     designation_hough, share = _majority(slices, diameter_mm)
     return LineDiameter(designation_hough, share, nearest_designation(diameter_mm, candidates), diameter_mm,
                         origin, direction, slices)

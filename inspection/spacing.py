@@ -40,6 +40,12 @@ class Piece:
 
 def spacing(a: Piece, b: Piece) -> float | None:
     """Mean distance between the two centre lines over their overlap; None if not parallel or apart."""
+    found = spacing_and_overlap(a, b)
+    return None if found is None else found[0]
+
+
+def spacing_and_overlap(a: Piece, b: Piece) -> tuple[float, float] | None:
+    """(spacing, length of the overlap it was measured over), or None as for ``spacing``."""
     if abs(a.direction @ b.direction) < np.cos(np.radians(PARALLEL_DEG)):
         return None
     mean = a.direction + np.sign(a.direction @ b.direction) * b.direction
@@ -52,7 +58,7 @@ def spacing(a: Piece, b: Piece) -> float | None:
     stations = np.linspace(low, high, max(2, int((high - low) / STATION_M) + 1))
     offset = _point_at(b, axis, stations) - _point_at(a, axis, stations)
     across = offset - np.outer(offset @ axis, axis)
-    return float(np.linalg.norm(across, axis=1).mean())
+    return float(np.linalg.norm(across, axis=1).mean()), float(high - low)
 
 
 def _point_at(piece: Piece, axis: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -117,13 +123,38 @@ def bar_spacings(pieces: list[Piece]) -> dict[tuple[int, int], float]:
     return {key: float(np.median(v)) for key, v in sorted(values.items())}
 
 
+COUNTERPART_OVERLAP_SHARE = 0.5  # of the longest overlap: shorter overlaps are not a piece's counterpart
+
+
 def mean_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> float | None:
-    """The spacing of two bars from their pieces (measured lines): each piece of one to its
-    nearest parallel piece of the other (a tie's front side to the next tie's front side, not
-    its back), the median over the pieces."""
-    values = []
+    """The spacing of two bars from their pieces (measured lines), or None where none overlap."""
+    found = measured_spacing(pieces_a, pieces_b)
+    return None if found is None else found[0]
+
+
+def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> tuple[float, float] | None:
+    """(spacing, overlap length it rests on) of two bars from their pieces (measured lines).
+
+    Each piece of one bar is paired with its counterpart on the other: the nearest parallel piece
+    among those overlapping it over at least half the longest overlap (a tie's front side to the
+    next tie's front side, not its back; a bar's long line, not a short stray line beside it,
+    which the plain nearest piece let win by 3-6 mm).  The spacing is the overlap-weighted median
+    over the pairs."""
+    values, weights = [], []
     for a in pieces_a:
-        found = [d for b in pieces_b if (d := spacing(a, b)) is not None]
-        if found:
-            values.append(min(found))
-    return float(np.median(values)) if values else None
+        found = [f for b in pieces_b if (f := spacing_and_overlap(a, b)) is not None]
+        if not found:
+            continue
+        longest = max(overlap for _, overlap in found)
+        d, overlap = min((f for f in found if f[1] >= COUNTERPART_OVERLAP_SHARE * longest), key=lambda f: f[0])
+        values.append(d)
+        weights.append(overlap)
+    if not values:
+        return None
+    return _weighted_median(np.array(values), np.array(weights)), float(sum(weights))
+
+
+def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cumulative, 0.5 * cumulative[-1])])

@@ -121,15 +121,18 @@ def apply(reconstruction, matrix: np.ndarray) -> None:
 
 
 def icp_refine(points: np.ndarray, surface: np.ndarray, max_distance_m: float = 0.005,
-               iterations: int = 20) -> tuple[np.ndarray, dict]:
+               iterations: int = 20, tree: cKDTree | None = None) -> tuple[np.ndarray, dict]:
     """Rigid point-to-point ICP of ``points`` onto samples of the true surface, using pairs within
     ``max_distance_m`` (outliers and unmodelled surroundings stay out).  Returns the 3x4 rigid
-    transform and how far it moved the points."""
-    tree = cKDTree(surface)
+    transform and how far it moved the points.  ``tree``: the surface's, built once by a caller
+    that refines many starts."""
+    tree = tree if tree is not None else cKDTree(surface)
     total = np.hstack([np.eye(3), np.zeros((3, 1))])
     current = points
     for _ in range(iterations):
-        distance, index = tree.query(current, distance_upper_bound=max_distance_m, workers=-1)
+        # Threads cost more than they save on a few thousand points (34 ms a query on a busy machine).
+        distance, index = tree.query(current, distance_upper_bound=max_distance_m,
+                                     workers=-1 if len(current) > 50_000 else 1)
         paired = np.isfinite(distance)
         if paired.sum() < 10:
             break

@@ -1,0 +1,145 @@
+"""``bench --suite photos``: from photographs alone to an inspection report, beside the inspection paper.
+
+Each scene is rendered as a phone user captures it (the ``walk`` sampler, an 80 mm AprilTag beside
+the bars), written as JPEG with phone EXIF, and its truth moved out of reach.  Then ``reconstruct``
+and ``inspect`` run as a user runs them, with no truth used; only the measurement afterwards reads
+the truth: scale error (the paper: 0.25 % on its column, 1.20 % on its slab), camera error in the
+tag's frame, spacing ME / MAE / MRE (paper: 0.06 / 1.61 mm / 0.98 %), diameter accuracy D25-D32
+and D10-D13 (paper: 95.5 % / 77.8 %), and the time of each stage.  The scenes carry no defects, so
+the spec is the design and every measured value has a known true one.
+
+Sizes: ``full`` is the issue's benchmark (slab default and a column, 60 views at 1920x1440, three
+seeds); ``quick`` the same at 960x720 and one seed; ``tiny`` one small slab at 320x240, to check
+that the suite runs.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ..common.errors import Unusable
+from ..formats import scans
+from ..inspection.design_check import inspect
+from ..model import spec as spec_mod
+from ..pipeline.photo_scan import PhotoScanOptions, reconstruct_photos
+from ..pipeline.runner import run_sample
+from ..pipeline.sample_photos import scan_errors, write_photos
+from .inspection import LARGE_MM, SMALL_MM, diameter_accuracy, spacing_errors
+
+TRUTH_FILES = ("cameras.json", "spec.json", "gt_points.ply", "colmap", "points.ply", "metrics.json", "coco.json",
+               "masks")
+PHONE_35MM = 26.0
+TAG_MM = 80.0
+PAPER = {"scale_column_pct": 0.25, "scale_slab_pct": 1.20, "spacing": "0.06 / 1.61 mm / 0.98 %",
+         "large": 95.5, "small": 77.8}
+
+
+@dataclass(frozen=True)
+class Size:
+    scenes: tuple  # (layout, extra sample arguments)
+    seeds: tuple
+    views: int
+    resolution: str
+    tag_mm: float = TAG_MM
+
+
+SIZES = {
+    "full": Size((("slab", ()), ("column", ("--param", "height_m=1.2"))), (0, 1, 2), 60, "1920x1440"),
+    "quick": Size((("slab", ()), ("column", ("--param", "height_m=1.2"))), (0,), 60, "960x720"),
+    "tiny": Size((("slab", ("--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false", "--param",
+                            "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--distance", "0.5-0.6")),),
+                 (1,), 12, "320x240", 150.0),
+}
+
+
+def run_photos_suite(size_name: str = "full") -> dict:
+    size = SIZES[size_name]
+    rows = []
+    jobs = [(layout, extra, seed) for layout, extra in size.scenes for seed in size.seeds]
+    for layout, extra, seed in tqdm(jobs, desc="bench photos", unit="scene", disable=None):
+        with tempfile.TemporaryDirectory() as tmp:
+            rows.append(_one_scene(Path(tmp), layout, list(extra), seed, size))
+    return {"size": size_name, "views": size.views, "resolution": size.resolution, "rows": rows}
+
+
+def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> dict:
+    row = {"layout": layout, "seed": seed}
+    capture = root / "capture"
+    metrics = run_sample(["--layout", layout, "--seed", str(seed), "--mode", "depth", "--images", "--views", str(size.views), "--sampler", "walk",
+                          "--resolution", size.resolution, "--apriltag-mm", f"{size.tag_mm:g}", *extra], capture)
+    if isinstance(metrics, str):
+        return row | {"failed": f"render: {metrics}"}
+    truth = root / "truth"
+    truth.mkdir()
+    design = spec_mod.check(json.loads((capture / "spec.json").read_text(encoding="utf-8")))
+    for name in TRUTH_FILES:
+        if (capture / name).exists():
+            shutil.move(str(capture / name), str(truth / name))
+    photos = write_photos(capture / "images", root / "photos", PHONE_35MM)
+    started = time.perf_counter()
+    try:
+        details = reconstruct_photos(photos, root / "scan", PhotoScanOptions(apriltag_mm={None: size.tag_mm}))
+    except Unusable as outcome:
+        return row | {"failed": str(outcome)}
+    row |= {"reconstruct_s": time.perf_counter() - started, "stages": details["seconds"],
+            "registered": details["sfm"]["registered"], "images": len(details["images"]), "points": details["points"]}
+    started = time.perf_counter()
+    try:
+        report = inspect(design, scans.read_scan(root / "scan" / "points.ply").points).report
+    except Unusable as outcome:
+        return row | {"failed": f"inspect: {outcome}"} | scan_errors(truth, root / "scan")
+    return row | {"inspect_s": time.perf_counter() - started, "report": report} | scan_errors(truth, root / "scan")
+
+
+def photos_report(result: dict) -> str:
+    rows = result["rows"]
+    lines = ["", f"## From photographs to a report: reconstruct, then inspect, no truth used (photos, size "
+                 f"{result['size']}: walk, {result['views']} views, {result['resolution']} JPEG)", "",
+             "| layout | seed | registered | scale error | camera error (median / max) | spacing ME / MAE / MRE "
+             "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        if "failed" in row and "report" not in row:
+            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | |")
+            continue
+        group = [row]
+        sp = spacing_errors(group)
+        large, n_large = diameter_accuracy(group, *LARGE_MM)
+        small, n_small = diameter_accuracy(group, *SMALL_MM)
+        lines.append(f"| {row['layout']} | {row['seed']} | {row['registered']} of {row['images']} | "
+                     f"{row['scale_error_pct']:+.2f} % | {row['camera_median_mm']:.1f} / {row['camera_max_mm']:.1f} mm | "
+                     + (f"{sp['me']:.2f} / {sp['mae']:.2f} mm / {sp['mre']:.2f} %" if sp["n"] else "-")
+                     + f" | {sp['n']} of {sp['designed']} | "
+                     + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
+                     + (f"{small:.1f} % ({n_small})" if small is not None else "-")
+                     + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s |")
+    lines += ["", *_findings(rows)]
+    return "\n".join(lines) + "\n"
+
+
+def _findings(rows: list[dict]) -> list[str]:
+    done = [r for r in rows if "report" in r]
+    if not done:
+        return ["No scene gave a scan."]
+    out = []
+    for layout, paper_key in (("slab", "scale_slab_pct"), ("column", "scale_column_pct")):
+        group = [r for r in done if r["layout"] == layout]
+        if group:
+            errors = np.abs([r["scale_error_pct"] for r in group])
+            out.append(f"- {layout}: scale error {errors.mean():.2f} % mean, {errors.max():.2f} % worst over "
+                       f"{len(group)} seed{'s' if len(group) > 1 else ''} (the paper: {PAPER[paper_key]:g} %).")
+    stages = {}
+    for row in done:
+        for stage, seconds in row["stages"].items():
+            stages.setdefault(stage, []).append(seconds)
+    out.append("- time per stage (mean s): " + ", ".join(f"{k} {np.mean(v):.1f}" for k, v in stages.items()) + ".")
+    out.append(f"- the paper's spacing ME / MAE / MRE: {PAPER['spacing']}; diameter accuracy D25-D32 "
+               f"{PAPER['large']:g} %, D10-D13 {PAPER['small']:g} %.")
+    return out

@@ -1,0 +1,66 @@
+"""A sample's renders as a user's photographs, and how far a scan made from them lies from the truth.
+
+``write_photos`` turns a sample's renders into JPEGs with the EXIF a phone writes (make, model,
+focal length and its 35 mm equivalent, time), which ``reconstruct`` takes like any photographs.
+``scan_errors`` is the measurement side, for tests and benchmarks only: it reads the sample's
+cameras.json and spec.json, which nothing on the reconstruct and inspect path reads.
+"""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..capture import camera_files
+from ..capture.apriltag import tag_frame
+from ..formats import exif
+from ..recon import align
+
+PHOTO_START = datetime(2026, 3, 2, 9, 0)
+SECONDS_BETWEEN_PHOTOS = 3
+
+
+def photo_name(index: int) -> str:
+    return f"IMG_{index:04d}.jpg"
+
+
+def write_photos(renders: Path, folder: Path, focal_35mm: float | None, focal_mm: float | None = 4.2,
+                 blur_px: float = 0.0, quality: int = 95) -> Path:
+    """Each render of ``renders`` (a sample's images/ folder) as a phone JPEG in ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, render in enumerate(sorted(p for p in renders.iterdir() if p.suffix.lower() in (".png", ".jpg"))):
+        bgr = cv2.imread(str(render), cv2.IMREAD_COLOR)
+        if blur_px:
+            bgr = cv2.GaussianBlur(bgr, (0, 0), blur_px)
+        exif.write_jpeg(folder / photo_name(k), bgr[..., ::-1], focal_mm, focal_35mm, "Rebar Synth", "Render Phone",
+                        PHOTO_START + timedelta(seconds=SECONDS_BETWEEN_PHOTOS * k), quality=quality)
+    return folder
+
+
+def scan_errors(truth: Path, scan: Path) -> dict:
+    """The scan's cameras against the true ones (``truth``: a folder with the sample's cameras.json and
+    spec.json): the scale error of the best similarity, and the camera position errors in the tag's frame
+    as the scan has it (origin at the tag's centre, its axes the tag's; the sample's tag lies flat)."""
+    import pycolmap  # on use: only measurements read a model back
+
+    _, poses, _ = camera_files.read_cameras_json(truth / "cameras.json")
+    spec = json.loads((truth / "spec.json").read_text(encoding="utf-8"))
+    tag = next(m for m in spec["markers"] if m["type"] == "apriltag")
+    frame = apriltag_frame(tag)
+    true = {photo_name(k): frame.T @ (pose[:3, 3] - np.array(tag["center_m"])) for k, pose in enumerate(poses)}
+    centres = align.camera_centres(pycolmap.Reconstruction(scan / "sparse"))
+    names = sorted(set(centres) & set(true))
+    mine, expected = np.array([centres[n] for n in names]), np.array([true[n] for n in names])
+    similarity = pycolmap.estimate_sim3d(mine, expected)
+    errors = np.linalg.norm(mine - expected, axis=1) * 1000
+    return {"scale_error_pct": round(100 * (similarity.scale - 1), 4), "camera_median_mm": round(float(np.median(errors)), 3),
+            "camera_max_mm": round(float(errors.max()), 3), "cameras": len(names)}
+
+
+def apriltag_frame(tag: dict) -> np.ndarray:
+    """The tag's right, up and normal directions in the world (columns), as the scan's frame takes them."""
+    return tag_frame(np.radians(tag.get("yaw_deg", 0.0)), tag.get("normal", (0.0, 0.0, 1.0)))
