@@ -23,15 +23,22 @@ def scene_spec(scene) -> dict:
     return read_back.scene_spec(scene)
 
 
-def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray]]:
+def chosen_sampler(settings, bars) -> str:
+    """The panel's sampler; Auto as the command line resolves it, from the bars on screen."""
+    return cam.sampler_for(bars) if settings.sampler == "auto" else settings.sampler
+
+
+def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray], str]:
+    """The intrinsics, camera-to-world poses and the sampler that placed them."""
     from ..truth.ground_truth import BarDistance  # scipy: imported on use, not at register time
 
     bars = bar_models(spec)
-    capture = cam.CaptureSettings(sampler=settings.sampler, views=settings.views,
+    sampler = chosen_sampler(settings, bars)
+    capture = cam.CaptureSettings(sampler=sampler, views=settings.views,
                                   distance_m=(settings.distance_near_m, settings.distance_far_m)).check()
     intrinsics = cam.phone_intrinsics(settings.resolution_x, settings.resolution_y)
     views = cam.sample_for_seed(spec["seed"], bars, BarDistance(bars), intrinsics, capture)
-    return intrinsics, [v["camera_to_world_opencv"] for v in views]
+    return intrinsics, [v["camera_to_world_opencv"] for v in views], sampler
 
 
 class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
@@ -44,13 +51,13 @@ class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
         from ..truth.ground_truth import rib_tolerance  # scipy: imported on use, not at register time
 
         spec = scene_spec(context.scene)
-        intrinsics, poses = sample_views(spec, settings)
+        intrinsics, poses, sampler = sample_views(spec, settings)
         geometry = spec["geometry"]
         ribs = rib_tolerance(bar_models(spec), geometry["level_of_detail"], geometry["target_gsd_mm"] / 1000)
         chosen = render_presets.resolve(settings.preset, ribs_modelled=ribs > 0)
         render.configure(context.scene, intrinsics, render_presets.preset(chosen), spec["seed"])
         render.place_cameras(context.scene, intrinsics, poses)
-        return f"{len(poses)} cameras placed ({settings.sampler})"
+        return f"{len(poses)} cameras placed ({sampler})"
 
 
 def placed_cameras() -> list:

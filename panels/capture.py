@@ -7,10 +7,12 @@ from .base import RebarPanel, StageSettings, draw_props
 
 
 class RebarSynthCaptureSettings(StageSettings, bpy.types.PropertyGroup):
-    sampler: EnumProperty(name="Sampler", default="orbit", items=[
+    sampler: EnumProperty(name="Sampler", default="auto", items=[
+        ("auto", "Auto", "Lanes over a flat mat (a slab), an orbit around anything standing"),
         ("orbit", "Orbit", "Rings around the target at set elevations"),
         ("hemisphere", "Hemisphere", "A shell between two distances, evenly spread, with jitter"),
-        ("walk", "Walk", "A person with a phone walking around the structure, frames 5-10 cm apart")])
+        ("walk", "Walk", "A person with a phone walking around the structure, frames 5-10 cm apart"),
+        ("lanes", "Lanes", "A person photographing a mat from above, walking lanes along it")])
     views: IntProperty(name="Views", min=1, max=2000, default=48)
     distance_near_m: FloatProperty(name="Nearest", min=0.05, max=50.0, default=0.6, unit="LENGTH")
     distance_far_m: FloatProperty(name="Farthest", min=0.05, max=50.0, default=0.8, unit="LENGTH")

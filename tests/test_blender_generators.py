@@ -292,3 +292,25 @@ def test_generate_asks_before_replacing_bars_edited_by_hand_and_leaves_generator
     assert [o.name for o in edited_generated_bars()] == ["Bar 00001"]  # the button asks (invoke_confirm) first
     assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
     assert len(generators.bars_of(slab)) == 8  # a generator's bars are no part of the generated scene
+
+
+def test_sample_cameras_auto_walks_lanes_over_a_slab_and_orbits_a_column(ui):
+    bpy = ui
+    from mathutils import Vector
+    from rebar_synth.scene import generators
+
+    capture = bpy.context.scene.rebar_synth.capture
+    assert capture.sampler == "auto"
+    capture.views, capture.resolution_x, capture.resolution_y = 4, 32, 24
+    slab = add(bpy, "slab", **SLAB)
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    assert capture.status == "4 cameras placed (lanes)"
+    cameras = bpy.data.collections["Rebar Synth Cameras"].objects
+    top = max(v.co.z for o in generators.bars_of(slab) for v in o.data.vertices)
+    for camera in cameras:  # above the mat, looking down at it (a Blender camera looks along its -z)
+        assert camera.matrix_world.translation.z > top
+        assert (camera.matrix_world.to_3x3() @ Vector((0.0, 0.0, -1.0))).z < -0.5
+    bpy.data.batch_remove([slab, *generators.bars_of(slab)])
+    add(bpy, "column", height_m=0.6)
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    assert capture.status == "4 cameras placed (orbit)"
