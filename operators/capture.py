@@ -47,6 +47,15 @@ class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
     bl_idname = "rebar_synth.sample_cameras"
     bl_label = "Sample Cameras"
 
+    def invoke(self, context, event):
+        """The button asks before it replaces placed cameras moved or changed by hand."""
+        changed = render.changed_cameras()
+        if not changed:
+            return self.execute(context)
+        return context.window_manager.invoke_confirm(
+            self, event, title="Replace Cameras", confirm_text="Replace",
+            message=f"{len(changed)} of the placed cameras were moved or changed by hand; replace them?")
+
     def run(self, context, settings) -> str:
         from ..truth.ground_truth import rib_tolerance  # scipy: imported on use, not at register time
 

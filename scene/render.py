@@ -88,6 +88,24 @@ def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPres
     return device
 
 
+PLACED = "rebar_placed"  # a placed camera's pose and lens as placed: one that differs was changed by hand
+
+
+def _camera_state(obj) -> str:
+    data = obj.data
+    values = [*np.array(obj.matrix_world).ravel(), data.lens, data.sensor_width, data.sensor_height,
+              data.shift_x, data.shift_y]
+    return repr([round(float(v), 6) for v in values])
+
+
+def changed_cameras() -> list[bpy.types.Object]:
+    """The cameras in the placed cameras' collection that were moved, re-lensed or added by hand since
+    Sample Cameras placed them: what placing again would lose."""
+    collection = bpy.data.collections.get(CAMERAS_COLLECTION)
+    return [o for o in (collection.objects if collection else ())
+            if o.type != "CAMERA" or o.get(PLACED) != _camera_state(o)]
+
+
 def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np.ndarray]) -> list[bpy.types.Object]:
     """One camera object per view (replacing earlier ones), named View 0000, ..."""
     old = bpy.data.collections.get(CAMERAS_COLLECTION)
@@ -105,6 +123,7 @@ def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np
         obj = bpy.data.objects.new(f"View {k:04d}", data)
         obj.matrix_world = to_blender(pose).T.tolist()  # mathutils takes rows
         collection.objects.link(obj)
+        obj[PLACED] = _camera_state(obj)
         cameras.append(obj)
     scene.camera = cameras[0] if cameras else None
     return cameras

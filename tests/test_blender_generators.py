@@ -314,3 +314,20 @@ def test_sample_cameras_auto_walks_lanes_over_a_slab_and_orbits_a_column(ui):
     add(bpy, "column", height_m=0.6)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     assert capture.status == "4 cameras placed (orbit)"
+
+
+def test_sample_cameras_asks_before_replacing_cameras_moved_or_changed_by_hand(ui):
+    bpy = ui
+    from rebar_synth.scene import render
+
+    capture = bpy.context.scene.rebar_synth.capture
+    capture.views, capture.resolution_x, capture.resolution_y = 3, 32, 24
+    add(bpy, "slab", **SLAB)
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    assert render.changed_cameras() == []  # the button places again without asking
+    bpy.data.objects["View 0001"].location.x += 0.05
+    bpy.data.objects["View 0002"].data.lens = 35.0
+    bpy.context.view_layer.update()
+    assert [o.name for o in render.changed_cameras()] == ["View 0001", "View 0002"]  # the button asks first
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}  # a script, or Replace in the question
+    assert render.changed_cameras() == []
