@@ -86,10 +86,12 @@ def images_folder(settings) -> Path:
 
 
 def write_cameras(scene, folder: Path, cameras: list) -> None:
-    intrinsics = cam.phone_intrinsics(scene.render.resolution_x, scene.render.resolution_y)
-    poses = [np.array(c.matrix_world) @ cam.OPENCV_TO_BLENDER for c in cameras]
+    """cameras.json with the cameras' own lens (changed by hand or not) and poses."""
+    from ..scene import read_back  # scipy (collisions): imported on use, not at register time
+
     names = [f"images/{k:04d}.png" for k in range(len(cameras))]
-    camera_files.write_cameras_json(folder / "cameras.json", intrinsics, poses, names)
+    camera_files.write_cameras_json(folder / "cameras.json", read_back.one_camera_model(cameras, scene),
+                                    read_back.camera_poses(cameras), names)
 
 
 class REBAR_OT_render_views(ModalOrWait, bpy.types.Operator):
@@ -99,9 +101,12 @@ class REBAR_OT_render_views(ModalOrWait, bpy.types.Operator):
     bl_label = "Render Views"
 
     def execute(self, context):
+        from ..scene import read_back  # scipy (collisions): imported on use, not at register time
+
         settings = context.scene.rebar_synth.capture
         try:
             self.cameras, self.folder = placed_cameras(), images_folder(settings)
+            read_back.one_camera_model(self.cameras, context.scene)  # cameras.json has one: refused before rendering
         except UserError as exc:
             return report_error(self, settings, str(exc))
         self.rendered = 0

@@ -237,6 +237,11 @@ def scene_cameras(scene) -> tuple[cam.Intrinsics, list[np.ndarray], list[str]]:
     cameras = sorted((o for o in scene.objects if o.type == "CAMERA"), key=lambda o: o.name)
     if not cameras:
         raise UserError("the scene has none; press Sample Cameras or add a camera", field="cameras")
+    return one_camera_model(cameras, scene), camera_poses(cameras), [c.name for c in cameras]
+
+
+def one_camera_model(cameras: list, scene) -> cam.Intrinsics:
+    """The cameras' shared lens and resolution; cameras that differ are refused in one line."""
     models = [camera_intrinsics(c, scene) for c in cameras]
     for obj, model in zip(cameras, models):
         if model != models[0]:
@@ -244,9 +249,14 @@ def scene_cameras(scene) -> tuple[cam.Intrinsics, list[np.ndarray], list[str]]:
                             f"'{cameras[0].name}' fx {models[0].fx:g} px at {models[0].width}x{models[0].height}; "
                             "a sample has one camera model: give every camera the same lens and resolution",
                             field="cameras")
+    return models[0]
+
+
+def camera_poses(cameras: list) -> list[np.ndarray]:
+    """OpenCV camera-to-world poses of the cameras."""
     poses = []
     for obj in cameras:
         matrix = np.array(obj.matrix_world)
         matrix[:3, :3] /= np.linalg.norm(matrix[:3, :3], axis=0)  # a scaled camera sees as an unscaled one
         poses.append(matrix @ cam.OPENCV_TO_BLENDER)
-    return models[0], poses, [c.name for c in cameras]
+    return poses

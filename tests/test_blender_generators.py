@@ -331,3 +331,23 @@ def test_sample_cameras_asks_before_replacing_cameras_moved_or_changed_by_hand(u
     assert [o.name for o in render.changed_cameras()] == ["View 0001", "View 0002"]  # the button asks first
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}  # a script, or Replace in the question
     assert render.changed_cameras() == []
+
+
+def test_render_views_writes_the_lens_the_cameras_have_and_refuses_two_lenses(ui, tmp_path):
+    bpy = ui
+    from rebar_synth.capture import camera_files
+
+    capture = bpy.context.scene.rebar_synth.capture
+    capture.views, capture.resolution_x, capture.resolution_y = 2, 32, 24
+    capture.render_dir = str(tmp_path / "renders")
+    add(bpy, "slab", **SLAB)
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    bpy.data.objects["View 0000"].data.lens = 30.0
+    with pytest.raises(RuntimeError, match="'View 0001' has fx .* a sample has one camera model"):
+        bpy.ops.rebar_synth.render_views()
+    assert not (tmp_path / "renders" / "images").exists() or not any((tmp_path / "renders" / "images").iterdir())
+    bpy.data.objects["View 0001"].data.lens = 30.0
+    assert bpy.ops.rebar_synth.render_views() == {"FINISHED"}
+    intrinsics, _, images = camera_files.read_cameras_json(tmp_path / "renders" / "cameras.json")
+    assert intrinsics.fx == pytest.approx(30.0 / 36.0 * 32)  # the 30 mm lens on a 36 mm sensor, not the phone's
+    assert images == ["images/0000.png", "images/0001.png"]
