@@ -22,15 +22,21 @@ class RebarSynthExportSettings(StageSettings, bpy.types.PropertyGroup):
 
 
 def estimate_line(scene) -> str:
-    """The export's expected time from the measured per-view costs, for the scene's cameras."""
+    """The export's expected time from the measured per-view costs, for the scene's cameras at the
+    resolution the export renders them (their own), or why they cannot be exported."""
+    from ..common.errors import UserError
     from ..pipeline.scene_export import MEASURED_AT_COMMIT, estimated_seconds
+    from ..scene import read_back
 
     cameras = [o for o in scene.objects if o.type == "CAMERA"]
     if not cameras:
         return "No cameras: Sample Cameras (Capture) or add your own"
+    try:
+        model = read_back.one_camera_model(sorted(cameras, key=lambda o: o.name), scene)
+    except UserError as exc:
+        return f"Error: {exc}"
     settings = scene.rebar_synth
-    share = scene.render.resolution_percentage / 100
-    width, height = round(scene.render.resolution_x * share), round(scene.render.resolution_y * share)
+    width, height = model.width, model.height
     seconds = estimated_seconds(settings.export.mode, len(cameras), width, height, settings.capture.preset,
                                 settings.export.pose_source)
     shown = f"{seconds / 60:.0f} min" if seconds >= 120 else f"{seconds:.1f} s" if seconds < 10 else f"{seconds:.0f} s"

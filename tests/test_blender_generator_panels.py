@@ -109,6 +109,11 @@ def test_the_export_estimate_comes_from_the_measured_per_view_costs(ui):
     bpy.context.scene.rebar_synth.export.mode = "sfm-mvs"
     assert estimate_line(bpy.context.scene) == "48 views at 640x480: about 7 min on 2 cores " \
                                                "(costs measured at 1d7f6fc)"
+    for camera in (o for o in bpy.context.scene.objects if o.type == "CAMERA"):
+        camera["rebar_resolution"] = (320, 240)  # the resolution the export renders them at
+    assert estimate_line(bpy.context.scene).startswith("48 views at 320x240: about 101 s")
+    bpy.data.objects["View 0007"].data.lens = 30.0
+    assert estimate_line(bpy.context.scene).startswith("Error: cameras: 'View 0007' has fx")
 
 
 
