@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import bpy
-import numpy as np
 from bpy.props import EnumProperty
 
 from ..common.errors import UserError
 from ..model import rebar_tables, spec as spec_mod
-from ..scene import bar_state, generators
+from ..scene import bar_state, drawn_bars, generators
 
 _KINDS = [("slab", "Slab Mesh", "Two layers of bars on chairs"),
           ("column", "Column Cage", "Main bars inside ties, rectangular or circular"),
@@ -67,51 +66,6 @@ def _designations():
     return [(d, d, f"{rebar_tables.BAR_SIZES[d].diameter_mm} mm") for d in rebar_tables.DESIGNATIONS]
 
 
-def centreline_of(obj) -> np.ndarray:
-    """World points a curve or polyline draws: a curve's control points (its bends become standard
-    bends), a mesh's vertices in edge order."""
-    from ..scene.read_back import polylines
-
-    matrix = np.array(obj.matrix_world)
-    if obj.type == "CURVE":
-        if len(obj.data.splines) != 1:
-            raise UserError(f"'{obj.name}' has {len(obj.data.splines)} splines; allowed: one", field="curve")
-        spline = obj.data.splines[0]
-        points = [p.co[:3] for p in (spline.bezier_points if spline.type == "BEZIER" else spline.points)]
-        local = np.array(points, dtype=float)
-    elif obj.type == "MESH":
-        if obj.mode == "EDIT":
-            obj.update_from_editmode()
-        lines, wrong = polylines([tuple(e.vertices) for e in obj.data.edges], len(obj.data.vertices))
-        if wrong or len(lines) != 1:
-            raise UserError(f"'{obj.name}' is no single polyline ({wrong or f'{len(lines)} polylines'})",
-                            field="polyline")
-        local = np.array([obj.data.vertices[v].co[:] for v in lines[0]], dtype=float)
-    else:
-        raise UserError(f"'{obj.name}' is a {obj.type.lower()}; allowed: a curve or a mesh polyline", field="object")
-    return local @ matrix[:3, :3].T + matrix[:3, 3]
-
-
-def make_rebar(context, obj, designation: str, role: str) -> bpy.types.Object:
-    """A bar along ``obj``'s centreline, beside it in its collection; ``obj`` is hidden, not deleted."""
-    from ..scene.build import bar_object_name, make_bar
-
-    scene = context.scene
-    bar_id = 1 + max((int(o["rebar_id"]) for o in bar_state.scene_bars(scene)), default=0)
-    points = centreline_of(obj)
-    document = spec_mod.check({"seed": 0, "bars": [{"id": bar_id, "role": role, "designation": designation,
-                                                    "centerline_m": points.tolist()}]})
-    look = generators.look(scene)
-    (model,) = spec_mod.bar_models(document)
-    bar, _ = make_bar(model, document["bars"][0]["appearance"], look["appearance"], look["geometry"])
-    bar.name = bar.data.name = bar_object_name(bar_id)
-    for collection in obj.users_collection:
-        collection.objects.link(bar)
-    obj.hide_set(True)
-    del bar[bar_state.BUILT]  # made by hand: an edit of its own
-    return bar
-
-
 class REBAR_OT_make_rebar(bpy.types.Operator):
     """Turn each selected curve or polyline into a bar of this designation and role (the source is hidden)"""
 
@@ -130,7 +84,7 @@ class REBAR_OT_make_rebar(bpy.types.Operator):
         if not sources:
             return _report(self, "Make Rebar: select a curve or a mesh polyline", error=True)
         try:
-            made = [make_rebar(context, o, self.designation, self.role) for o in sources]
+            made = [drawn_bars.make_rebar(context.scene, o, self.designation, self.role) for o in sources]
         except UserError as exc:
             return _report(self, str(exc), error=True)
         return _report(self, f"{len(made)} bar{'s' if len(made) != 1 else ''}: {', '.join(b.name for b in made)}")
