@@ -32,7 +32,10 @@ class REBAR_OT_add_generator(bpy.types.Operator):
 
     def execute(self, context):
         params = {"shape": self.shape} if self.kind == "column" else {}
-        obj = generators.add(context.scene, self.kind, tuple(context.scene.cursor.location), **params)
+        try:
+            obj = generators.add(context.scene, self.kind, tuple(context.scene.cursor.location), **params)
+        except UserError as exc:
+            return _report(self, str(exc), error=True)
         context.view_layer.update()  # the new objects are selectable only after it
         for other in context.selected_objects:
             other.select_set(False)

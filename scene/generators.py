@@ -30,6 +30,7 @@ ENVIRONMENT = "Rebar Synth Generator Environment"
 LOOK = "rebar_synth_look"  # the scene's appearance, lighting, ground and detail, as JSON
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 IDS_PER_GENERATOR = 1000  # bar ids of generator u are u * 1000 + 1, ...: unique across the scene
+MAX_BAR_ID = 32767  # Blender's object pass index, which renders the instance masks, stops here
 # The generator properties that are each layout's parameters (same names as model/layouts.PARAMS).
 PARAMS_OF = {
     "slab": ("bars_x", "bars_y", "spacing_x_m", "spacing_y_m", "designation_x", "designation_y", "cover_m",
@@ -75,6 +76,12 @@ def add(scene, kind: str, location=(0.0, 0.0, 0.0), **params) -> bpy.types.Objec
     """A new generator of ``kind`` at ``location`` with its bars built; ``params`` set its properties."""
     if kind not in KINDS:
         raise UserError(f"{kind!r} is not a generator; allowed: {', '.join(KINDS)}", field="kind")
+    uid = 1 + max((o.rebar_generator.uid for o in bpy.data.objects if getattr(o, "rebar_generator", None) is not None),
+                  default=0)
+    if (uid + 1) * IDS_PER_GENERATOR > MAX_BAR_ID:
+        raise UserError(f"generator {uid} would give bar ids past {MAX_BAR_ID} (Blender's object index, which "
+                        f"renders the instance masks); allowed: {MAX_BAR_ID // IDS_PER_GENERATOR - 1} generators "
+                        "in a file", field="generators")
     obj = bpy.data.objects.new(f"Rebar {kind.title()}", None)
     obj.empty_display_type = "CUBE"
     obj.empty_display_size = 0.05
@@ -84,8 +91,7 @@ def add(scene, kind: str, location=(0.0, 0.0, 0.0), **params) -> bpy.types.Objec
     props.building = True  # no rebuild per property while it is being set up
     try:
         props.kind = kind
-        props.uid = 1 + max((o.rebar_generator.uid for o in bpy.data.objects
-                             if getattr(o, "rebar_generator", None) is not None), default=0)
+        props.uid = uid
         for name, value in (KIND_DEFAULTS[kind] | params).items():
             setattr(props, name, value)
     finally:
@@ -145,6 +151,10 @@ def rebuild(obj) -> str:
         spec = layouts.make_spec(props.kind, props.seed, _overrides(props))
     except UserError as exc:
         props.status = f"Error: {exc} (the bars on screen are the last good ones)"
+        return props.status
+    if len(spec["bars"]) > IDS_PER_GENERATOR:
+        props.status = (f"Error: {len(spec['bars'])} bars; allowed: up to {IDS_PER_GENERATOR} per generator "
+                        "(its bar ids): a wider spacing, or two generators (the bars on screen are the last good ones)")
         return props.status
     existing = bars_of(obj)
     for duplicate in (o for o in existing if bar_state.is_duplicate(o)):

@@ -351,3 +351,21 @@ def test_render_views_writes_the_lens_the_cameras_have_and_refuses_two_lenses(ui
     intrinsics, _, images = camera_files.read_cameras_json(tmp_path / "renders" / "cameras.json")
     assert intrinsics.fx == pytest.approx(30.0 / 36.0 * 32)  # the 30 mm lens on a 36 mm sensor, not the phone's
     assert images == ["images/0000.png", "images/0001.png"]
+
+
+def test_bar_ids_stay_within_the_object_index_that_renders_the_masks(ui):
+    bpy = ui
+    from rebar_synth.scene import generators
+
+    wall = add(bpy, "wall", length_m=20.0, height_m=0.6, vertical_spacing_m=0.5, horizontal_spacing_m=0.5)
+    before = {o.name for o in generators.bars_of(wall)}
+    props = wall.rebar_generator
+    props.building = True  # three values, one rebuild
+    props.height_m, props.vertical_spacing_m, props.horizontal_spacing_m = 5.5, 0.05, 0.05
+    props.building = False
+    generators.rebuild(wall)  # 1012 bars at these spacings: past the generator's 1000 ids
+    assert props.status.startswith("Error: 1012 bars; allowed: up to 1000 per generator")
+    assert {o.name for o in generators.bars_of(wall)} == before  # the last good bars stay
+    wall.rebar_generator.uid = 31  # the 31st generator's ids end at 32000 (the index stops at 32767)
+    with pytest.raises(RuntimeError, match=r"generators: generator 32 would give bar ids past 32767 .* allowed: 31"):
+        bpy.ops.rebar_synth.add_generator(kind="slab")
