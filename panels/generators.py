@@ -30,6 +30,7 @@ class RebarSynthGenerator(bpy.types.PropertyGroup):
     kind: EnumProperty(name="Kind", items=[(k, k.title(), f"{k.title()} reinforcement") for k in generators.KINDS],
                        update=_rebuild)
     uid: IntProperty(name="Generator Id", default=0, options={"HIDDEN"})
+    made_as: StringProperty(default="", options={"HIDDEN"})  # the object's name: a copy has another
     building: BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})
     built_count: IntProperty(default=0, options={"HIDDEN"})
     skipped_slots: StringProperty(default="[]", options={"HIDDEN"})

@@ -76,12 +76,7 @@ def add(scene, kind: str, location=(0.0, 0.0, 0.0), **params) -> bpy.types.Objec
     """A new generator of ``kind`` at ``location`` with its bars built; ``params`` set its properties."""
     if kind not in KINDS:
         raise UserError(f"{kind!r} is not a generator; allowed: {', '.join(KINDS)}", field="kind")
-    uid = 1 + max((o.rebar_generator.uid for o in bpy.data.objects if getattr(o, "rebar_generator", None) is not None),
-                  default=0)
-    if (uid + 1) * IDS_PER_GENERATOR > MAX_BAR_ID:
-        raise UserError(f"generator {uid} would give bar ids past {MAX_BAR_ID} (Blender's object index, which "
-                        f"renders the instance masks); allowed: {MAX_BAR_ID // IDS_PER_GENERATOR - 1} generators "
-                        "in a file", field="generators")
+    uid = _free_uid()
     obj = bpy.data.objects.new(f"Rebar {kind.title()}", None)
     obj.empty_display_type = "CUBE"
     obj.empty_display_size = 0.05
@@ -91,7 +86,7 @@ def add(scene, kind: str, location=(0.0, 0.0, 0.0), **params) -> bpy.types.Objec
     props.building = True  # no rebuild per property while it is being set up
     try:
         props.kind = kind
-        props.uid = uid
+        props.uid, props.made_as = uid, obj.name
         for name, value in (KIND_DEFAULTS[kind] | params).items():
             setattr(props, name, value)
     finally:
@@ -99,6 +94,30 @@ def add(scene, kind: str, location=(0.0, 0.0, 0.0), **params) -> bpy.types.Objec
     rebuild(obj)
     ensure_environment(scene, obj)
     return obj
+
+
+def _free_uid() -> int:
+    """One past every generator's uid and every generator bar's: the bars of a deleted generator keep
+    theirs, and no new generator takes them over."""
+    taken = [o.rebar_generator.uid for o in bpy.data.objects if getattr(o, "rebar_generator", None) is not None]
+    taken += [int(o["rebar_generator_uid"]) for o in bpy.data.objects if "rebar_generator_uid" in o]
+    uid = 1 + max(taken, default=0)
+    if (uid + 1) * IDS_PER_GENERATOR > MAX_BAR_ID:
+        raise UserError(f"generator {uid} would give bar ids past {MAX_BAR_ID} (Blender's object index, which "
+                        f"renders the instance masks); allowed: {MAX_BAR_ID // IDS_PER_GENERATOR - 1} generators "
+                        "in a file", field="generators")
+    return uid
+
+
+def _claim_uid(obj) -> None:
+    """A copy of a generator (Shift+D copies its properties, its uid too) becomes a generator of its own,
+    so that rebuilding it leaves the original's bars alone; the original is the one of the name it was
+    made or last rebuilt under."""
+    props = obj.rebar_generator
+    twins = [o for o in bpy.data.objects if o != obj and is_generator(o) and o.rebar_generator.uid == props.uid]
+    if twins and props.made_as != obj.name:
+        props.uid, props.built_count, props.skipped_slots = _free_uid(), 0, "[]"
+    props.made_as = obj.name
 
 
 def _collection(scene, name: str) -> bpy.types.Collection:
@@ -148,6 +167,7 @@ def rebuild(obj) -> str:
 
     props = obj.rebar_generator
     try:
+        _claim_uid(obj)
         spec = layouts.make_spec(props.kind, props.seed, _overrides(props))
     except UserError as exc:
         props.status = f"Error: {exc} (the bars on screen are the last good ones)"

@@ -369,3 +369,25 @@ def test_bar_ids_stay_within_the_object_index_that_renders_the_masks(ui):
     wall.rebar_generator.uid = 31  # the 31st generator's ids end at 32000 (the index stops at 32767)
     with pytest.raises(RuntimeError, match=r"generators: generator 32 would give bar ids past 32767 .* allowed: 31"):
         bpy.ops.rebar_synth.add_generator(kind="slab")
+
+
+def test_a_copied_generator_builds_its_own_bars_and_a_deleted_ones_bars_stay(ui):
+    bpy = ui
+    from rebar_synth.scene import generators
+
+    slab = add(bpy, "slab", **SLAB)
+    originals = {o.name: o.as_pointer() for o in generators.bars_of(slab)}
+    copy = slab.copy()  # what Shift+D on the generator makes: its properties, uid included
+    copy.location.x += 2.0
+    slab.users_collection[0].objects.link(copy)
+    copy.rebar_generator.bars_x = 3
+    assert copy.rebar_generator.uid != slab.rebar_generator.uid
+    assert {o.name: o.as_pointer() for o in generators.bars_of(slab)} == originals  # the original's bars
+    assert len(generators.bars_of(copy)) == 3 + 4 and all(o.parent == copy for o in generators.bars_of(copy))
+    slab.rebar_generator.bars_y = 5  # the original is still the original
+    assert len(generators.bars_of(slab)) == 4 + 5 and all(o.parent == slab for o in generators.bars_of(slab))
+    kept = {o.name for o in generators.bars_of(copy)}
+    bpy.data.objects.remove(copy)  # deleting a generator leaves its bars on screen
+    third = add(bpy, "slab", (0.0, 2.0, 0.0), **SLAB)
+    assert third.rebar_generator.uid not in (1, 2) and kept <= set(bpy.data.objects.keys())
+    assert len(read(bpy)["bars"]) == 9 + 7 + 8
