@@ -101,9 +101,9 @@ def _reconstruct(images: Path, staging: Path, work: Path, options: PhotoScanOpti
     seconds = details["seconds"]
     start = time.perf_counter()
     tell("reading photographs")
+    images = _readable_by_colmap(images, work / "photos")
     photos = _photos(images, details)
     groups = _camera_groups(photos, options, details)
-    images = _readable_by_colmap(images, photos, work / "photos")
     seconds["photographs"] = round(time.perf_counter() - start, 3)
     names = [p.name for p in photos if details["images"][p.name]["status"] == "used"]
     tell(f"structure from motion ({len(names)} images)")
@@ -158,22 +158,24 @@ def _photos(images: Path, details: dict) -> list[exif.Photo]:
     return photos
 
 
-def _readable_by_colmap(images: Path, photos: list[exif.Photo], folder: Path) -> Path:
-    """``images``, or where there are HEIC photographs (which COLMAP cannot read) a folder beside the work
-    with each as a JPEG under its own name (IMG_0001.heic stays IMG_0001.heic inside, JPEG-coded)."""
-    if not any(Path(p.name).suffix.lower() in (".heic", ".heif") for p in photos):
+def _readable_by_colmap(images: Path, folder: Path) -> Path:
+    """``images``, or where it holds HEIC photographs (which COLMAP neither reads nor writes) a copy in
+    ``folder`` with each HEIC as a JPEG named after it (IMG_0001.heic -> IMG_0001.heic.jpg), EXIF kept."""
+    paths = exif.list_photos(images)
+    if not any(p.suffix.lower() in (".heic", ".heif") for p in paths):
         return images
     from PIL import Image  # Pillow: only for HEIC photographs
 
-    for p in photos:
-        target = folder / p.name
+    for path in paths:
+        target = folder / path.relative_to(images)
         target.parent.mkdir(parents=True, exist_ok=True)
-        if Path(p.name).suffix.lower() in (".heic", ".heif"):
-            exif.read_photo(images / p.name, images)  # registers the HEIC opener
-            with Image.open(images / p.name) as opened:
-                opened.convert("RGB").save(target, "JPEG", quality=95)
+        if path.suffix.lower() in (".heic", ".heif"):
+            exif.read_photo(path, images)  # registers the HEIC opener, or says it is missing
+            with Image.open(path) as opened:
+                opened.convert("RGB").save(target.with_name(target.name + ".jpg"), "JPEG", quality=95,
+                                           exif=opened.getexif())
         else:
-            shutil.copy2(images / p.name, target)
+            shutil.copy2(path, target)
     return folder
 
 
@@ -188,12 +190,8 @@ def _sharpness(path: Path) -> float:
 def _gray(path: Path) -> np.ndarray:
     """The stored pixels (EXIF orientation ignored, as COLMAP reads them)."""
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
-    if image is None:  # HEIC and what OpenCV cannot decode: through Pillow
-        from PIL import Image  # Pillow: only where OpenCV cannot read the file
-
-        exif.read_photo(path, path.parent)  # registers the HEIC opener, or says it is missing
-        with Image.open(path) as opened:
-            image = np.asarray(opened.convert("L"))
+    if image is None:
+        raise UserError(f"'{path}' is not a readable image", field="--images")
     return image
 
 

@@ -15,11 +15,13 @@ import json
 import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from plyfile import PlyData
 
 from conftest import run_cli
+from rebar_synth.capture import apriltag
 from rebar_synth.capture.cameras import PHONE_EQUIVALENT_FOCAL_MM
 from rebar_synth.formats import exif
 from rebar_synth.pipeline.sample_photos import scan_errors, write_photos
@@ -109,20 +111,32 @@ def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
 @pytest.mark.parametrize("case, message", [
     ("no_focal_length", "have no EXIF focal length nor 35 mm equivalent; give --camera"),
     ("blurred", "of 12 images are blurred"),
-    ("other_tag", "tag 36h11 id 7 not detected in any of 12 images (ids seen: 0)"),
+    ("tag_covered", "tag 36h11 not detected in any of 12 images; seen at most"),
 ])
 def test_photographs_that_give_no_scan_say_why_on_one_line_and_exit_3(site, tmp_path, case, message):
     without = case == "no_focal_length"
     photos = write_photos(site["renders"] / "images", tmp_path / "photos", None if without else 26.0,
                           None if without else 4.2, blur_px=6.0 if case == "blurred" else 0.0)
+    if case == "tag_covered":
+        _cover_the_tag(photos)
     out = tmp_path / "scan"
-    tag = "7:150" if case == "other_tag" else "150"
-    result = run_cli("reconstruct", "--images", str(photos), "--out", str(out), "--apriltag-mm", tag)
+    result = run_cli("reconstruct", "--images", str(photos), "--out", str(out), "--apriltag-mm", "150")
     assert result.returncode == 3, result.stderr
     assert result.stderr.startswith("unusable: ") and result.stderr.count("\n") == 1 and message in result.stderr
     details = json.loads((out / "reconstruction.json").read_text())
     assert details["status"] == "failed" and message in details["reason"] and len(details["images"]) == 12
     assert not (out / "points.ply").exists()
+
+
+def _cover_the_tag(photos: Path) -> None:
+    """A grey card over the tag wherever it shows, the EXIF kept: the photographs of a site without one."""
+    for path in sorted(photos.glob("*.jpg")):
+        found = exif.read_photo(path, photos)
+        bgr = cv2.imread(str(path))
+        for corners in apriltag.detect(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)).values():
+            centre = corners.mean(0)
+            cv2.fillPoly(bgr, [((corners - centre) * 1.6 + centre).astype(np.int32)], (128, 128, 128))
+        exif.write_jpeg(path, bgr[..., ::-1], found.focal_mm, found.focal_35mm, found.make, found.model)
 
 
 def test_a_scan_needs_a_scale_and_a_bad_option_names_its_flag(site, tmp_path):

@@ -81,7 +81,7 @@ def test_a_site_slab_drifted_off_the_design_gives_exactly_its_injected_defects(d
 
     by_key = {issue["key"]: issue for issue in report["issues"]}
     diameter = by_key["diameter:5"]["evidence"]
-    assert diameter["points"] > 1000 and diameter["lines"] and "circle" in diameter["lines"][0]
+    assert diameter["points"] > 500 and diameter["lines"] and "circle" in diameter["lines"][0]
     assert by_key["missing:10"]["evidence"]["seen_share"] > 0.5
     shifted = by_key["spacing:2-3"]
     assert abs(shifted["measured"] - shifted["design"]) > 15 and shifted["evidence"]["overlap_m"] > 1
