@@ -56,7 +56,7 @@ class REBAR_OT_export_labelled_sample(BackgroundOperator, stage="export"):
         from ..scene import read_back
 
         settings = context.scene.rebar_synth.export
-        out = out_folder(settings)
+        out = self.out = out_folder(settings)  # what finished() shows, whatever the field says by then
         spec = read_back.scene_spec(context.scene)
         intrinsics, poses, names = read_back.scene_cameras(context.scene)
         settings.problems = ""
@@ -71,7 +71,7 @@ class REBAR_OT_export_labelled_sample(BackgroundOperator, stage="export"):
     def finished(self, context) -> str:
         from ..scene.labelled_cloud import show_sample
 
-        obj, status = show_sample(out_folder(context.scene.rebar_synth.export))
+        obj, status = show_sample(self.out)
         for area in (context.screen.areas if context.screen else ()):
             if area.type == "VIEW_3D":
                 area.spaces.active.shading.color_type = "VERTEX"  # Attribute: the cloud's instance colours

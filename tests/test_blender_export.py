@@ -80,6 +80,7 @@ def test_export_of_a_hand_edited_scene_labels_the_edited_bars_and_shows_the_clou
     wait_for(operator.child.progress_file.is_file, 60, "progress file")
     assert send(bpy, operator, TIMER) == {"RUNNING_MODAL"}
     assert settings.status.endswith("%)"), settings.status
+    settings.out_dir = str(tmp_path / "next")  # the next export's folder, chosen while this one runs
     run_to_the_end(bpy, operator)
 
     points = ply.read(tmp_path / "sample" / "points.ply")
