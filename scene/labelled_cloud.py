@@ -11,13 +11,14 @@ import bpy
 import numpy as np
 
 from ..formats import ply
+from ..truth.labels import DEFAULT_THRESHOLD_M
 from .point_objects import kept_indices, point_object
 
 OBJECT_NAME = "Rebar Labelled Cloud"
 MAX_POINTS = 500_000  # a viewport cloud: enough to read every bar, light enough to orbit
 SEMANTIC_COLOURS = np.array([[0.5, 0.5, 0.5, 1], [0.45, 0.35, 0.25, 1], [0.9, 0.2, 0.1, 1], [0.1, 0.5, 0.9, 1],
                              [0.95, 0.8, 0.1, 1], [0.6, 0.2, 0.8, 1], [0.1, 0.8, 0.4, 1]], dtype=np.float32)
-DISTANCE_SCALE_M = 0.005  # the label threshold: white on the surface, dark at 5 mm and beyond
+DISTANCE_SCALE_M = DEFAULT_THRESHOLD_M  # white on the surface, dark at the label threshold and beyond
 
 
 def instance_colours(instance: np.ndarray) -> np.ndarray:
