@@ -19,6 +19,7 @@ from ..nodes.bar import BAR_GROUP
 MODIFIER = "Rebar Synth Bar"
 BUILT = "rebar_built"
 BUILT_NAME = "rebar_built_name"  # a duplicate carries its original's name here, not its own
+MAX_BAR_ID = 32767  # Blender's object pass index, which renders the instance masks, stops here
 
 
 def bar_modifier(obj) -> bpy.types.NodesModifier | None:

@@ -30,7 +30,6 @@ ENVIRONMENT = "Rebar Synth Generator Environment"
 LOOK = "rebar_synth_look"  # the scene's appearance, lighting, ground and detail, as JSON
 ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
 IDS_PER_GENERATOR = 1000  # bar ids of generator u are u * 1000 + 1, ...: unique across the scene
-MAX_BAR_ID = 32767  # Blender's object pass index, which renders the instance masks, stops here
 # The generator properties that are each layout's parameters (same names as model/layouts.PARAMS).
 PARAMS_OF = {
     "slab": ("bars_x", "bars_y", "spacing_x_m", "spacing_y_m", "designation_x", "designation_y", "cover_m",
@@ -102,10 +101,11 @@ def _free_uid() -> int:
     taken = [o.rebar_generator.uid for o in bpy.data.objects if getattr(o, "rebar_generator", None) is not None]
     taken += [int(o["rebar_generator_uid"]) for o in bpy.data.objects if "rebar_generator_uid" in o]
     uid = 1 + max(taken, default=0)
-    if (uid + 1) * IDS_PER_GENERATOR > MAX_BAR_ID:
-        raise UserError(f"generator {uid} would give bar ids past {MAX_BAR_ID} (Blender's object index, which "
-                        f"renders the instance masks); allowed: {MAX_BAR_ID // IDS_PER_GENERATOR - 1} generators "
-                        "in a file", field="generators")
+    most = bar_state.MAX_BAR_ID
+    if (uid + 1) * IDS_PER_GENERATOR > most:
+        raise UserError(f"generator {uid} would give bar ids past {most} (Blender's object index, which renders "
+                        f"the instance masks); allowed: {most // IDS_PER_GENERATOR - 1} generators in a file",
+                        field="generators")
     return uid
 
 

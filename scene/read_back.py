@@ -197,6 +197,12 @@ def problems(scene) -> list[Problem]:
     for message in spec_mod.problems(document):
         indices = [int(i) for i in re.findall(r"bars\[(\d+)\]", message)]
         found.append(Problem(_named(message, objects), [objects[i] for i in dict.fromkeys(indices)]))
+    most = bar_state.MAX_BAR_ID
+    past = [obj for bar, obj in zip(document["bars"], objects) if bar["id"] > most]
+    if past:
+        more = f" and {len(past) - 1} more bars" if len(past) > 1 else ""
+        found.append(Problem(f"'{past[0].name}'{more}: id past {most}, where Blender's object index (the "
+                             f"instance masks) stops; allowed: 1 to {most} (renumber the rebar_id property)", past))
     return found
 
 

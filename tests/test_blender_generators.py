@@ -391,3 +391,15 @@ def test_a_copied_generator_builds_its_own_bars_and_a_deleted_ones_bars_stay(ui)
     third = add(bpy, "slab", (0.0, 2.0, 0.0), **SLAB)
     assert third.rebar_generator.uid not in (1, 2) and kept <= set(bpy.data.objects.keys())
     assert len(read(bpy)["bars"]) == 9 + 7 + 8
+
+
+def test_validate_reports_bar_ids_past_the_object_index_and_selects_those_bars(ui):
+    bpy = ui
+    add(bpy, "slab", **SLAB)
+    bar(bpy, 1002)["rebar_id"] = 40000  # what renumbering by hand, or a spec's own ids, can give
+    with pytest.raises(RuntimeError, match="scene: 1 problem, 1 bar selected"):
+        bpy.ops.rebar_synth.validate_scene()
+    problems = bpy.context.scene.rebar_synth.export.problems.splitlines()
+    assert problems == ["'Bar 01002': id past 32767, where Blender's object index (the instance masks) stops; "
+                        "allowed: 1 to 32767 (renumber the rebar_id property)"]
+    assert [o.name for o in bpy.context.selected_objects] == ["Bar 01002"]
