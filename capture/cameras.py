@@ -17,8 +17,9 @@ from ..common.errors import UserError
 from ..common.rng import stream
 from ..truth.ground_truth import sample_surface
 
-SAMPLERS = ("orbit", "hemisphere", "walk")
+SAMPLERS = ("orbit", "hemisphere", "walk", "lanes")
 PHONE_EQUIVALENT_FOCAL_MM = 26.0
+LANE_ANGLE_DEG = 10.0  # between neighbouring frames of a lane, seen from the mat
 FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
 OPENCV_TO_BLENDER = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -125,6 +126,14 @@ def bar_bounds(bars) -> tuple[np.ndarray, np.ndarray]:
 def structure_of(bars, rng: np.random.Generator, samples: int = 20_000) -> Structure:
     """The bounds of analytic bars and points on their surfaces."""
     return Structure(*bar_bounds(bars), sample_surface(bars, samples, rng=rng).points)
+
+
+def sampler_for(bars) -> str:
+    """The capture a person would make of these bars: lanes over a flat mat (a slab: every bar seen
+    near, from above), an orbit around anything standing (a column, a wall, a beam cage)."""
+    low, high = bar_bounds(bars)
+    size = high - low
+    return "lanes" if size[2] < 0.25 * min(size[0], size[1]) else "orbit"
 
 
 def sample_for_seed(seed: int, bars, bar_distance, intrinsics: Intrinsics, settings: "CaptureSettings") -> list[dict]:
@@ -250,7 +259,41 @@ def _walk(structure: Structure, settings: CaptureSettings, rng, count: int):
     return poses
 
 
-_SAMPLE = {"orbit": _orbit, "hemisphere": _hemisphere, "walk": _walk}
+def _lanes(structure: Structure, settings: CaptureSettings, rng, count: int):
+    """A person photographing a mat from above: lanes along it, the phone tilted ahead of the feet.
+
+    Every view looks at a nearby patch from ``distance`` at the upper ``elevation`` (60 degrees: 30
+    from straight down), so each bar is seen near, at the pixel size the distance promises, and not
+    across the whole mat as from an orbit.  Frames along a lane are ``LANE_ANGLE_DEG`` apart as seen
+    from the mat (the dense stereo's preferred triangulation angle); the lanes, every other one
+    walked back the other way, share the views out across the mat.
+    """
+    distance = float(np.mean(settings.distance_m))
+    elevation = math.radians(settings.elevation_deg[1])
+    reach, lift = distance * math.cos(elevation), distance * math.sin(elevation)
+    axis = 0 if structure.size[0] >= structure.size[1] else 1  # along the longer side
+    along, across = structure.size[axis], structure.size[1 - axis]
+    spacing = 2 * distance * math.tan(math.radians(LANE_ANGLE_DEG) / 2)
+    per_lane = min(count, max(1, math.floor(along / spacing) + 1))
+    lanes = math.ceil(count / per_lane)
+    poses = []
+    for lane in range(lanes):
+        frames = min(per_lane, count - lane * per_lane)
+        heading = np.zeros(3)
+        heading[axis] = 1.0 if lane % 2 == 0 else -1.0
+        for k in range(frames):
+            target = np.empty(3)
+            step = k if heading[axis] > 0 else frames - 1 - k  # walking back along the next lane
+            target[axis] = structure.low[axis] + along * (step + 0.5) / frames
+            target[1 - axis] = structure.low[1 - axis] + across * (lane + 0.5) / lanes
+            target[2] = structure.high[2]
+            target[:2] += rng.normal(0, 0.02, 2)
+            centre = target - reach * heading + np.array([0.0, 0.0, lift])
+            poses.append((jitter_rotation(look_at(centre, target), rng, settings.rotation_jitter_deg), target))
+    return poses
+
+
+_SAMPLE = {"orbit": _orbit, "hemisphere": _hemisphere, "walk": _walk, "lanes": _lanes}
 
 
 @dataclass

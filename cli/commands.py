@@ -63,8 +63,24 @@ def cmd_sample(args) -> int:
         return EXIT_UNUSABLE
     labels = metrics["labels"]
     print(f"wrote {args.out}: {metrics['points']:,} points ({labels['rebar_points']:,} on {labels['instances']} bars), "
-          f"{options.views} views, mode {options.mode}, {metrics['total_seconds']:.1f} s")
+          f"{options.views} views, mode {options.mode}, {metrics['total_seconds']:.1f} s{_bar_quality(metrics)}")
     return 0
+
+
+def _bar_quality(metrics: dict) -> str:
+    """How well the cloud holds the bars, where the sample measured it (every mode but mesh)."""
+    quality = metrics.get("quality") or {}
+    parts = []
+    if quality.get("completeness_bars") is not None:
+        parts.append(f"bars {quality['completeness_bars']:.1%} complete")
+    if quality.get("fattened_share") is not None:
+        parts.append(f"{quality['fattened_share']:.1%} fattened")
+    if quality.get("rebar_median_mm") is not None:
+        parts.append(f"rebar points {quality['rebar_median_mm']:.2f} mm from their bar")
+    usable = metrics.get("usable") or {}
+    if "ok" in usable:
+        parts.append("usable" if usable["ok"] else "not usable: " + "; ".join(usable.get("failures", [])))
+    return "; " + ", ".join(parts) if parts else ""
 
 
 def cmd_dataset(args) -> int:
@@ -360,8 +376,8 @@ def cmd_bench(args) -> int:
     from ..bench import suites  # the benchmarks are a leaf: see the module docstring
 
     chosen = suites.ALL if args.suite == "all" else (args.suite,)
-    if args.size and args.suite not in ("tradeoffs", "scaleout", "photos"):
-        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout and photos", field="--size")
+    if args.size and args.suite not in ("tradeoffs", "scaleout", "photos", "site"):
+        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, photos and site", field="--size")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -373,9 +389,10 @@ def cmd_bench(args) -> int:
                    tradeoffs_size=args.size or "full", executor=executor)
         print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
         return 0
-    if args.suite in ("scaleout", "photos"):
+    if args.suite in ("scaleout", "photos", "site"):
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
-                   scaleout_size=args.size or "full", photos_size=args.size or "full")
+                   scaleout_size=args.size or "full", photos_size=args.size or "full",
+                   site_size=args.size or "full")
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from .plane_sweep import drop_grazing, view_depth
@@ -25,10 +26,14 @@ from .stereo_filter import geometric_filter, normals_from_depth, refit_normals
 from .stereo_geometry import pixel_rays, project, relative_pose, to_world
 from .stereo_matching import to_gray
 from .stereo_options import SWEEPS, StereoOptions
-from .stereo_views import NEAR_PERCENTILE, ScenePlane, choose_neighbours, depth_range, dominant_plane, fallback_ranges
+from .stereo_views import (NEAR_PERCENTILE, ScenePlane, choose_neighbours, depth_range, dominant_plane, fallback_ranges,
+                           plane_near_depth)
+
+REACH_SHARE = 0.4  # of the cameras' height over the ground: how high the coarse sweep looks
+TOP_PERCENTILE = 99.0  # of the coarse sweep's heights: the top of what it saw, past its outliers
 
 __all__ = ["NEAR_PERCENTILE", "SWEEPS", "ScenePlane", "StereoOptions", "choose_neighbours", "dense_depth_maps",
-           "depth_range", "dominant_plane", "drop_grazing", "geometric_filter", "normals_from_depth", "pixel_rays",
+           "depth_range", "dominant_plane", "plane_near_depth", "drop_grazing", "geometric_filter", "normals_from_depth", "pixel_rays",
            "project", "relative_pose", "to_gray", "to_world", "view_depth"]
 
 
@@ -50,11 +55,15 @@ def dense_depth_maps(images: list[np.ndarray], K: np.ndarray, camera_to_world: l
                                    K=K, width=w, height=h, preferred_angle_deg=options.preferred_angle_deg)
     scene = None if options.sweep == "fronto" else dominant_plane(points, np.array([p[:3, 3] for p in poses]))
     fallback = fallback_ranges(poses)
+    if scene is not None:
+        scene = reach_what_is_seen(images, K, poses, neighbours, points, scene, fallback, options)
     depths, normals = [], []
     for view in range(n):
         if should_stop is not None and should_stop():
             raise KeyboardInterrupt("dense stereo stopped")
         near, far = depth_range(K, poses[view], points, w, h, fallback=fallback[view])
+        top = None if scene is None else plane_near_depth(K, poses[view], scene, w, h)
+        near = near if top is None else min(near, top / 1.2)
         depth, normal = view_depth(view, images, K, poses, neighbours[view], near, far, options, scene)
         depths.append(depth)
         normals.append(normal)
@@ -63,3 +72,33 @@ def dense_depth_maps(images: list[np.ndarray], K: np.ndarray, camera_to_world: l
     filtered = geometric_filter(depths, K, poses, neighbours, options.max_relative_error, options.min_consistent,
                                 options.max_reprojection_px)
     return [refit_normals(d, before, K, options.normal_window) for d, before in zip(filtered, normals)]
+
+
+def reach_what_is_seen(images, K, poses, neighbours, points, scene: ScenePlane, fallback, options: StereoOptions,
+                       probes: int = 6, scale: float = 0.25) -> ScenePlane:
+    """``scene`` swept up to the top of what a coarse sweep of ``probes`` views, spread over the capture, finds.
+
+    SfM finds few features on bars (a mat of identical crossings fails the ratio test), so the
+    sparse points alone can leave the bars above the sweep.  A sweep at ``scale`` of the resolution
+    (a sixteenth of the pixels), from the ground up to ``REACH_SHARE`` of the way to the cameras,
+    costs little and sees the bars; the top of the heights its confident pixels take (their
+    ``TOP_PERCENTILE``) raises the full sweep's range.
+    """
+    centres = np.array([p[:3, 3] for p in poses])
+    wide = scene.with_top(scene.heights[0] + REACH_SHARE * scene.camera_height(centres))
+    small_K = np.diag([scale, scale, 1.0]) @ K  # pixel i covers [i, i + 1]: coordinates scale exactly
+    small = [cv2.resize(np.asarray(image), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) for image in images]
+    h, w = small[0].shape[:2]
+    heights = []
+    for view in np.unique(np.linspace(0, len(images) - 1, probes).round().astype(int)):
+        near, far = depth_range(small_K, poses[view], points, w, h, fallback=fallback[view])
+        top = plane_near_depth(small_K, poses[view], wide, w, h)
+        depth, _ = view_depth(view, small, small_K, poses, neighbours[view], near if top is None else min(near, top),
+                              far, options, wide)
+        found = depth > 0
+        if found.any():
+            world = to_world(pixel_rays(small_K, w, h)[:, found] * depth[found], poses[view])
+            heights.append(float(np.percentile(world @ scene.normal, TOP_PERCENTILE)))
+    if not heights:
+        return scene
+    return scene.with_top(float(np.median(heights)))

@@ -134,9 +134,12 @@ class Matcher:
         self.guided = _Guided(grays[0], options.guide_radius, options.guide_eps)
         self.keep = max(1, int(round(len(self.sources) * options.keep_best)))
         self.window = options.match_window
+        self.shift = np.ones((options.shift_window, options.shift_window), np.uint8) if options.shift_window > 1 else None
 
     def _merge(self, warped) -> np.ndarray:
         scores = [_box(self.reference * w, self.window) for w in warped]
+        if self.shift is not None:
+            scores = [cv2.dilate(s, self.shift) for s in scores]
         return self.guided(_mean_of_best(scores, self.keep))
 
     def plane(self, m: np.ndarray) -> np.ndarray:

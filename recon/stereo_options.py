@@ -32,6 +32,7 @@ class StereoOptions:
     # A 1 px match window instead of 3: 78.8 %, 38.1 %, 0.909 (with 5 and 3).
     norm_window: int = 3  # px, local mean and contrast normalisation
     match_window: int = 3  # px, normalised products summed per neighbour
+    shift_window: int = 0  # px: each neighbour's score is the best of the windows holding the pixel (0: centred)
     keep_best: float = 0.5  # share of the neighbours whose scores are averaged
     guide_radius: int = 3  # px, edge-aware aggregation of the merged score
     guide_eps: float = 1e-3  # guided filter regulariser, guide in [0, 1]

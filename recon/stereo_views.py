@@ -16,6 +16,7 @@ from .planes import ransac_plane
 from .stereo_geometry import project
 
 NEAR_PERCENTILE = 0.1  # of the sparse points: bars are a thin tail of them (see depth_range)
+TAIL_POINTS = 5  # the fewest sparse points that set an end of the sweep
 
 
 def choose_neighbours(camera_to_world: list[np.ndarray], points: np.ndarray | None, count: int,
@@ -51,7 +52,7 @@ def choose_neighbours(camera_to_world: list[np.ndarray], points: np.ndarray | No
             angle = _angle_deg(meet - a[:3, 3], meet - b[:3, 3])
             if min_angle_deg <= angle <= max_angle_deg:
                 candidates.append((_angle_preference(angle, preferred_angle_deg), j))
-        chosen.append([j for _, j in sorted(candidates, key=lambda c: (-c[0], c[1]))[:count]])
+        chosen.append(_diverse(candidates, poses, i, count))
     return chosen
 
 
@@ -75,8 +76,33 @@ def _neighbours_by_points(poses, points, count, min_angle_deg, max_angle_deg, K,
             angle = math.degrees(math.acos(float(np.clip(np.median(cos), -1, 1))))
             if min_angle_deg <= angle <= max_angle_deg:
                 candidates.append((shared_counts[i, j] * _angle_preference(angle, preferred), j))
-        chosen.append([j for _, j in sorted(candidates, key=lambda c: (-c[0], c[1]))[:count]])
+        chosen.append(_diverse(candidates, poses, i, count))
     return chosen
+
+
+def _diverse(candidates: list[tuple[float, int]], poses, view: int, count: int) -> list[int]:
+    """Up to ``count`` of the (score, view) candidates, best first, each one's score halved as its
+    baseline runs parallel, in the reference image, to one already chosen.
+
+    A neighbour moved along a bar's direction in the image cannot place that bar (its epipolar
+    lines run along the bar: the aperture problem); on a lanes capture the best-scored neighbours
+    are all along the lane, and the bars along the lane were lost.  Baselines across each other
+    leave no bar direction without a neighbour that constrains it.
+    """
+    rotation, centre = poses[view][:3, :3], poses[view][:3, 3]
+    direction = {}
+    for _, j in candidates:
+        d = (rotation.T @ (poses[j][:3, 3] - centre))[:2]  # in the image plane of the reference
+        direction[j] = d / max(np.linalg.norm(d), 1e-12)
+    left, picked = sorted(candidates, key=lambda c: (-c[0], c[1])), []
+    while left and len(picked) < count:
+        def weighted(c):
+            parallel = max((abs(float(direction[c[1]] @ direction[k])) for k in picked), default=0.0)
+            return c[0] * (1.0 - 0.5 * parallel)
+        best = max(left, key=lambda c: (weighted(c), -c[1]))
+        picked.append(best[1])
+        left.remove(best)
+    return picked
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
@@ -121,8 +147,31 @@ def depth_range(K: np.ndarray, camera_to_world: np.ndarray, points: np.ndarray |
     if inside.sum() < min_points:
         return fallback
     _, z = project(points[inside], K, pose)
-    near, far = np.percentile(z, [NEAR_PERCENTILE, 99])
+    near, far = _tail(z, highest=False), float(np.percentile(z, 99))
     return float(near / (1 + margin)), float(far * (1 + margin))
+
+
+def plane_near_depth(K: np.ndarray, camera_to_world: np.ndarray, scene: ScenePlane, width: int, height: int) -> float | None:
+    """The nearest z-depth at which the image's border rays meet the top of ``scene``'s sweep, or None
+    when none meets it in front of the camera: the depth range must reach what the planes reach."""
+    pose = np.asarray(camera_to_world, float)
+    corners = np.array([[0, 0, 1], [width, 0, 1], [0, height, 1], [width, height, 1], [width / 2, height / 2, 1]], float)
+    rays = (np.linalg.inv(K) @ corners.T).T  # z = 1
+    normal_cam = pose[:3, :3].T @ scene.normal
+    gap = float(scene.normal @ pose[:3, 3]) - scene.heights[1]  # camera above the top plane
+    facing = -(rays @ normal_cam)
+    if gap <= 0 or not (facing > 0).any():
+        return None
+    return float(gap / facing[facing > 0].max())
+
+
+def _tail(values: np.ndarray, highest: bool) -> float:
+    """The value past which only ``TAIL_POINTS`` (or ``NEAR_PERCENTILE`` %, if more) of ``values`` lie:
+    the end of the range a few points agree on, not a lone outlier's."""
+    k = max(TAIL_POINTS, int(len(values) * NEAR_PERCENTILE / 100))
+    ordered = np.sort(values)
+    k = min(k, len(ordered))
+    return float(ordered[-k] if highest else ordered[k - 1])
 
 
 @dataclass(frozen=True)
@@ -130,8 +179,20 @@ class ScenePlane:
     """The dominant plane of the sparse points (the ground)."""
 
     normal: np.ndarray  # unit, towards the cameras
-    heights: tuple[float, float]  # range of n . X to sweep: the points' 1st-99th percentile, widened
+    heights: tuple[float, float]  # range of n . X to sweep: the points' 1st percentile to their top, widened
     inlier_share: float
+    tolerance: float = 0.0  # the RANSAC inlier distance, in the model's units
+
+    def camera_height(self, centres: np.ndarray) -> float:
+        """The cameras' median height above the bottom of the sweep."""
+        return float(np.median(np.asarray(centres) @ self.normal)) - self.heights[0]
+
+    def with_top(self, top: float) -> "ScenePlane":
+        """The same plane swept up to at least ``top`` (widened as the points' range is)."""
+        if top <= self.heights[1]:
+            return self
+        return ScenePlane(self.normal, (self.heights[0], top + 0.1 * (top - self.heights[0]) + 2 * self.tolerance),
+                          self.inlier_share, self.tolerance)
 
 
 def dominant_plane(points: np.ndarray | None, camera_centres: np.ndarray, iterations: int = 300,
@@ -153,11 +214,15 @@ def dominant_plane(points: np.ndarray | None, camera_centres: np.ndarray, iterat
     centre = points[inliers].mean(0)
     if np.median(camera_centres @ normal) < centre @ normal:
         normal = -normal
-    # The high end (towards the cameras: the bars over the ground) reaches far into the tail, as in
-    # depth_range: with the 99th percentile the sweep stopped at the ground and no bar was matched.
-    low, high = np.percentile(points @ normal, [1, 100 - NEAR_PERCENTILE])
+    # The high end (towards the cameras: the bars over the ground) reaches to the last few points, as
+    # in depth_range: bars give SfM few features (seen from above, a lanes capture put 0.1 % of them
+    # above 3 mm on a mat 60 mm up), and a sweep that stops below the bars matches none of them.
+    # Nor can the sweep rely on them: recon/dense_cpu.py ``reach_what_is_seen`` raises the top to
+    # what a coarse sweep finds.
+    heights = points @ normal
+    low, high = float(np.percentile(heights, 1)), _tail(heights, highest=True)
     widen = 0.1 * (high - low) + 2 * tolerance
-    return ScenePlane(normal, (float(low - widen), float(high + widen)), float(inliers.mean()))
+    return ScenePlane(normal, (float(low - widen), float(high + widen)), float(inliers.mean()), tolerance)
 
 
 def _in_view(points, K, camera_to_world, width, height, cone_deg=35.0) -> np.ndarray:

@@ -315,7 +315,8 @@ def test_depth_range_from_points_with_margin_and_fallback():
     rng = np.random.default_rng(1)
     points = np.column_stack([rng.uniform(-0.1, 0.1, (2, 500)).T, rng.uniform(0.0, 0.5, 500)])  # z-depths 0.5-1
     near, far = dc.depth_range(K, pose, points, WIDTH, HEIGHT, margin=0.2)
-    assert near == pytest.approx(np.percentile(1 - points[:, 2], dc.NEAR_PERCENTILE) / 1.2, rel=1e-6)
+    # the near end is the fifth-nearest point (TAIL_POINTS): a few points agree on it, no lone outlier
+    assert near == pytest.approx(np.sort(1 - points[:, 2])[4] / 1.2, rel=1e-6)
     assert far == pytest.approx(np.percentile(1 - points[:, 2], 99) * 1.2, rel=1e-6)
     behind = points * [1, 1, -1] + [0, 0, 2.0]  # all behind the camera
     assert dc.depth_range(K, pose, behind, WIDTH, HEIGHT, fallback=(0.3, 3.0)) == (0.3, 3.0)
@@ -372,9 +373,10 @@ def test_without_points_the_sweep_is_fronto_parallel_and_still_accurate(ground):
     assert np.mean(relative_error(depth, ground.depths[0])[valid] < 0.01) > 0.999  # measured all
 
 
-@pytest.mark.parametrize("width, height, limit_s", [(320, 240, 2.0), (640, 480, 10.0)])
-def test_seconds_per_view(width, height, limit_s):
-    """One view with 4 neighbours, both plane families, on the cylinder lying on the ground; printed for the record."""
+@pytest.mark.parametrize("width, height", [(320, 240), (640, 480)])
+def test_both_plane_families_on_a_cylinder_lying_on_the_ground(width, height):
+    """One view with 4 neighbours, each plane family alone; seconds are printed for the record (speed
+    lives in the benchmarks, not in asserts)."""
     radius = 0.05
     scene = Scene([Cylinder([0, 0, radius], [1, 0.3, 0], radius, Texture(2)), Plane([0, 0, 0], [0, 0, 1], Texture(3))],
                   target=[0, 0, radius], width=width, height=height)
@@ -386,6 +388,5 @@ def test_seconds_per_view(width, height, limit_s):
         error = relative_error(depth, scene.depths[0])[depth > 0]
         print(f"{width} x {height}, {sweep} planes: {seconds:.2f} s per view, {details['planes']} planes, "
               f"valid {np.mean(depth > 0):.1%}, within 1 % {np.mean(error < 0.01):.2%}")
-        # measured 0.25-0.33 s and 0.87-1.99 s on 2 shared cores; the limits leave 5-6 times that for a
-        # slower or busier machine
-        assert seconds < limit_s
+        assert np.mean(depth > 0) > 0.8  # measured 85.9 % at 320 x 240, both families
+        assert np.mean(error < 0.01) > 0.995  # measured 99.99 and 100 %

@@ -8,7 +8,12 @@
 - F-score: the harmonic mean of the share of points within the tolerance
   (precision) and the completeness (recall).
 Completeness is also given for the bars alone: they are what a network has
-to find, and the ground outnumbers them.  ``bar_completeness`` computes that
+to find, and the ground outnumbers them.  Two measures say how well the bars'
+edges hold (issue 15):
+- fattening: of the points within ``NEAR_BAR_M`` of a bar, the share more than the tolerance
+  from every true surface: ground pixels beside a bar that took the bar's depth, a skirt in the air;
+- the median distance to their bar of the points the labels call rebar (within the label
+  threshold): how tightly the rebar class hugs the steel.  ``bar_completeness`` computes that
 share alone, from the distances the labels already hold, for the modes whose
 full quality is not measured (depth): it is what truth/usability.py judges.
 """
@@ -25,26 +30,21 @@ TOLERANCE_M = 0.002
 # at every level of detail): a point within the tolerance of a rendered bar is within this much more
 # of the nominal one.
 BAR_RELIEF_M = 0.002
-
-
-def surface_distance(points: np.ndarray, bars: BarDistance, ground_z: float | None) -> np.ndarray:
-    """Distance to the nearest true surface: bars, or the ground plane where there is one."""
-    _, to_bars = bars.query(points, exact_within=0.05)
-    if ground_z is None:
-        return to_bars
-    return np.minimum(to_bars, np.abs(points[:, 2] - ground_z))
+NEAR_BAR_M = 0.010  # the band beside a bar where fattened points lie
 
 
 def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, bars: BarDistance,
-            ground_z: float | None, tolerance_m: float = TOLERANCE_M) -> dict:
-    """Accuracy, completeness and F-score of ``points`` against the ``visible`` true surface, whose
-    ``visible_bar`` (pipeline/sample.py visible_surface) is each visible point's bar id, 0 off the bars."""
+            ground_z: float | None, tolerance_m: float = TOLERANCE_M, label_threshold_m: float = 0.005) -> dict:
+    """Accuracy, completeness, F-score and the bar-edge measures of ``points`` against the ``visible``
+    true surface, whose ``visible_bar`` (pipeline/sample.py visible_surface) is each visible point's
+    bar id, 0 off the bars."""
     visible_on_bar = np.asarray(visible_bar) > 0
     if len(points) == 0:
         return {"points": 0, "tolerance_mm": tolerance_m * 1000, "accuracy_median_mm": None,
                 "accuracy_p95_mm": None, "precision": 0.0, "completeness": 0.0, "completeness_bars": 0.0,
-                "f_score": 0.0}
-    error = surface_distance(points, bars, ground_z)
+                "f_score": 0.0, "fattened_share": None, "rebar_median_mm": None}
+    _, to_bars = bars.query(points, exact_within=0.05)
+    error = to_bars if ground_z is None else np.minimum(to_bars, np.abs(points[:, 2] - ground_z))
     precision = float((error <= tolerance_m).mean())
     covered = cKDTree(points).query(visible, distance_upper_bound=tolerance_m, workers=-1)[0] <= tolerance_m
     completeness = float(covered.mean()) if len(covered) else 0.0
@@ -55,7 +55,17 @@ def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, ba
             "accuracy_p95_mm": round(float(np.percentile(error, 95)) * 1000, 4),
             "precision": round(precision, 4), "completeness": round(completeness, 4),
             "completeness_bars": None if bars_covered is None else round(bars_covered, 4),
-            "f_score": round(f_score, 4)}
+            "f_score": round(f_score, 4), **bar_edges(to_bars, error, tolerance_m, label_threshold_m)}
+
+
+def bar_edges(to_bars: np.ndarray, error: np.ndarray, tolerance_m: float = TOLERANCE_M,
+              label_threshold_m: float = 0.005) -> dict:
+    """Fattening and the rebar class's median distance to its bar (see the module docstring), from each
+    point's distance to the bars and to the nearest true surface; None where no point is that near."""
+    near = to_bars <= NEAR_BAR_M
+    rebar = to_bars <= label_threshold_m
+    return {"fattened_share": round(float((error[near] > tolerance_m).mean()), 4) if near.any() else None,
+            "rebar_median_mm": round(float(np.median(to_bars[rebar])) * 1000, 3) if rebar.any() else None}
 
 
 def bar_completeness(points: np.ndarray, to_bars: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray,
