@@ -66,7 +66,7 @@ class SampleOptions:
     views: int = 48
     resolution: tuple = (640, 480)
     preset: str = "auto"  # a render preset, or auto: from the level of detail (render_presets.resolve)
-    sampler: str = "orbit"
+    sampler: str = "auto"  # a capture sampler, or auto: capture/cameras.py sampler_for
     distance_m: tuple | None = None
     images: bool | None = None  # beauty renders; default: all modes but mesh
     image_format: str = "png"
@@ -127,7 +127,8 @@ class _Stages:
 
 def capture_settings(spec: dict, options: SampleOptions) -> cam.CaptureSettings:
     distance = options.distance_m or DISTANCE_BY_LAYOUT.get(spec["layout"]["rule"], DEFAULT_DISTANCE)
-    return cam.CaptureSettings(sampler=options.sampler, views=options.views, distance_m=tuple(distance)).check()
+    sampler = options.sampler if options.sampler != "auto" else cam.sampler_for(bar_models(spec))
+    return cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance)).check()
 
 
 def prepare_spec(spec: dict, options: SampleOptions, intrinsics: cam.Intrinsics | None = None) -> dict:
@@ -439,10 +440,13 @@ def _quality(spec, options, points, baked, rendered, intrinsics, poses, distance
     if options.mode != "sfm-mvs":
         visible, visible_bar = visible_surface(depths, instances, intrinsics, poses, box, bars_only=True)
         bars_covered = quality.bar_completeness(points, baked.distance, visible, visible_bar)
-        return {"tolerance_mm": quality.TOLERANCE_M * 1000, "completeness_bars": bars_covered}, visible_bar
+        error = baked.distance if spec["ground"]["type"] == "none" else np.minimum(baked.distance, np.abs(points[:, 2]))
+        return {"tolerance_mm": quality.TOLERANCE_M * 1000, "completeness_bars": bars_covered,
+                **quality.bar_edges(baked.distance, error, label_threshold_m=options.label_threshold_m)}, visible_bar
     visible, visible_bar = visible_surface(depths, instances, intrinsics, poses, box)
     ground_z = 0.0 if spec["ground"]["type"] != "none" else None
-    return quality.quality(points, visible, visible_bar, distance, ground_z), visible_bar
+    return quality.quality(points, visible, visible_bar, distance, ground_z,
+                           label_threshold_m=options.label_threshold_m), visible_bar
 
 
 def _usable(spec, options, cloud_quality, visible_bar, photogrammetry_details, cloud_instance) -> dict:
