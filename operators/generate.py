@@ -52,6 +52,15 @@ def edited_generated_bars() -> list:
     return [o for o in (collection.objects if collection else ()) if bar_state.is_bar(o) and bar_state.is_edited(o)]
 
 
+def edits_generate_replaces(scene) -> list[str]:
+    """What regenerating would lose of the user's: bars of the generated scene edited by hand, lighting
+    and ground changed on screen; empty where it loses nothing."""
+    from ..scene import read_back  # scipy (collisions): imported on use, not at register time
+
+    edited = edited_generated_bars()
+    return ([f"{len(edited)} edited bars"] if edited else []) + read_back.environment_edits(scene)
+
+
 class REBAR_OT_generate_scene(StageOperator, stage="generate"):
     """Build the rebar scene from the layout rule or spec file, replacing the previous one"""
 
@@ -59,18 +68,19 @@ class REBAR_OT_generate_scene(StageOperator, stage="generate"):
     bl_label = "Generate Rebar Scene"
 
     def invoke(self, context, event):
-        """The button asks before it replaces bars edited by hand (generators' bars are not replaced)."""
-        edited = edited_generated_bars()
-        if not edited:
+        """The button asks before it replaces what was edited by hand (generators' bars are not replaced)."""
+        edits = edits_generate_replaces(context.scene)
+        if not edits:
             return self.execute(context)
         return context.window_manager.invoke_confirm(
-            self, event, title="Replace Edited Bars", confirm_text="Replace",
-            message=f"{len(edited)} bars of the generated scene were edited by hand; replace them?")
+            self, event, title="Replace Your Edits", confirm_text="Replace",
+            message=f"Regenerating replaces what you changed by hand: {', '.join(edits)}; replace them?")
 
     def run(self, context, settings) -> str:
-        from ..scene import build  # scipy and cv2: imported on use, not at register time
+        from ..scene import build, generators  # scipy and cv2: imported on use, not at register time
 
         document = settings_to_spec(settings)
+        generators.drop_environment()
         window_manager = context.window_manager
         window_manager.progress_begin(0, 100)
         try:

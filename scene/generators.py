@@ -157,6 +157,13 @@ def ensure_environment(scene, around: bpy.types.Object) -> None:
         ground.location.y += around.location.y
 
 
+def drop_environment() -> None:
+    """Remove the generators' light and ground: a Generate scene brings its own, and one of each is read back."""
+    collection = bpy.data.collections.get(ENVIRONMENT)
+    if collection is not None:
+        bpy.data.batch_remove([*collection.objects, *[o.data for o in collection.objects if o.data], collection])
+
+
 def _overrides(props) -> dict:
     return {name: getattr(props, name) for name in PARAMS_OF[props.kind]}
 

@@ -184,6 +184,28 @@ def _ground(scene, scene_look: dict) -> dict:
     return ground
 
 
+def environment_edits(scene) -> list[str]:
+    """What of the lighting and ground on screen ("lighting", "ground") differs from the look the scene
+    was made with: what building its environment again would lose."""
+    if not (scene.get("rebar_synth_spec") or scene.get(generators.LOOK)):
+        return []  # nothing made yet, nothing edited
+    made = _look(scene)
+    shown = {"lighting": _lighting(scene, made), "ground": _ground(scene, made)}
+    return [name for name, now in shown.items() if not _same(made[name], now)]
+
+
+def _same(made: dict, now: dict) -> bool:
+    """The values read back are those made, up to the single precision Blender keeps them in."""
+    for key, value in now.items():
+        was = made.get(key, value)  # a value the look leaves to its default is not an edit
+        if isinstance(value, float) and isinstance(was, (int, float)):
+            if not math.isclose(value, was, rel_tol=1e-5, abs_tol=1e-4):
+                return False
+        elif value != was:
+            return False
+    return True
+
+
 def _named(message: str, objects: list) -> str:
     """The spec's ``bars[i]`` as the object's name: what a Blender user finds in the outliner."""
     return re.sub(r"bars\[(\d+)\]", lambda m: f"'{objects[int(m[1])].name}'", message)

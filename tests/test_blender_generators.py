@@ -280,18 +280,29 @@ def test_make_rebar_takes_a_mesh_polyline_in_its_edge_order(ui):
 
 def test_generate_asks_before_replacing_bars_edited_by_hand_and_leaves_generators_alone(ui):
     bpy = ui
-    from rebar_synth.operators.generate import edited_generated_bars
-    from rebar_synth.scene import generators
+    from rebar_synth.nodes.materials import ground_material
+    from rebar_synth.operators.generate import edited_generated_bars, edits_generate_replaces
+    from rebar_synth.scene import generators, read_back
 
     slab = add(bpy, "slab", **SLAB)
     settings = bpy.context.scene.rebar_synth.generate
     settings.params_from_seed, settings.bars_x, settings.bars_y = False, 3, 3
+    settings.ground, settings.lighting = "concrete", "SKY"
     assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
+    environment = sorted(o.name for o in bpy.context.scene.objects if o.name.startswith(("Ground", "Rebar Synth Sun")))
+    assert environment == ["Ground", "Rebar Synth Sun"]  # Generate's own: the generator's light and ground gave way
+    assert read_back.read_scene(bpy.context.scene)[0]["ground"]["type"] == "concrete"
     assert edited_generated_bars() == []  # the button regenerates without asking
     bpy.data.objects["Bar 00001"].location.z -= 0.01
     assert [o.name for o in edited_generated_bars()] == ["Bar 00001"]  # the button asks (invoke_confirm) first
+    assert edits_generate_replaces(bpy.context.scene) == ["1 edited bars"]
     assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
     assert len(generators.bars_of(slab)) == 8  # a generator's bars are no part of the generated scene
+    assert edits_generate_replaces(bpy.context.scene) == []
+    bpy.data.objects["Rebar Synth Sun"].data.energy *= 1.5  # lighting and ground read back are edits too
+    ground = bpy.data.collections["Rebar Synth Environment"].objects["Ground"]
+    ground.data.materials[0] = ground_material("plywood")  # made of concrete
+    assert edits_generate_replaces(bpy.context.scene) == ["lighting", "ground"]
 
 
 def test_sample_cameras_auto_walks_lanes_over_a_slab_and_orbits_a_column(ui):
