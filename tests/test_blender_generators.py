@@ -138,6 +138,9 @@ def test_moved_point_changed_diameter_duplicate_and_deletion_appear_in_the_spec(
     after_move = bars_by_id(read(bpy))
     bpy.ops.object.mode_set(mode="OBJECT")
     bar_state.set_input(thicker, "Diameter", 0.010)  # thinner: a thicker one would cut the top layer
+    reribbed = bar(bpy, 1005)
+    bar_state.set_input(reribbed, "Rib Spacing", 0.010)
+    bar_state.set_input(reribbed, "Rib Height", 0.0008)
     select_only(bpy, copied)
     bpy.ops.object.duplicate()
     duplicate = bpy.context.active_object
@@ -148,11 +151,13 @@ def test_moved_point_changed_diameter_duplicate_and_deletion_appear_in_the_spec(
     assert after_move[1001]["centerline_m"][0][2] == pytest.approx(before[1001]["centerline_m"][0][2] - 0.004, abs=1e-6)
     assert spec[1001]["centerline_m"] == after_move[1001]["centerline_m"]
     assert spec[1002]["diameter_mm"] == pytest.approx(10.0) and before[1002]["diameter_mm"] == pytest.approx(12.7)
+    assert (spec[1005]["ribs"]["spacing_mm"], spec[1005]["ribs"]["height_mm"]) == pytest.approx((10.0, 0.8))
+    assert spec[1005]["ribs"]["spacing_mm"] != pytest.approx(before[1005]["ribs"]["spacing_mm"])
     new_id = max(before) + 1
     assert duplicate.name == "Bar 01006.001" and duplicate["rebar_id"] == new_id  # read back gave it its own id
     assert np.allclose(np.array(spec[new_id]["centerline_m"]) - spec[1006]["centerline_m"], [0, 0, 0.3], atol=1e-6)
     assert 1004 not in spec and len(spec) == len(before)
-    assert all(bar_state.is_edited(o) for o in (moved, thicker, duplicate))
+    assert all(bar_state.is_edited(o) for o in (moved, thicker, reribbed, duplicate))
     assert not bar_state.is_edited(bar(bpy, 1003))
 
 
