@@ -20,6 +20,9 @@ def centreline_of(obj) -> np.ndarray:
         if len(obj.data.splines) != 1:
             raise UserError(f"'{obj.name}' has {len(obj.data.splines)} splines; allowed: one", field="curve")
         spline = obj.data.splines[0]
+        if spline.use_cyclic_u:
+            raise UserError(f"'{obj.name}' is a closed curve; allowed: an open one (a bar has two ends: "
+                            "open it, Alt+C, where the bar laps)", field="curve")
         points = [p.co[:3] for p in (spline.bezier_points if spline.type == "BEZIER" else spline.points)]
         local = np.array(points, dtype=float)
     elif obj.type == "MESH":

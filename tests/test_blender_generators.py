@@ -281,6 +281,10 @@ def test_make_rebar_takes_a_mesh_polyline_in_its_edge_order(ui):
     select_only(bpy, fork)
     with pytest.raises(RuntimeError, match="'Fork' is no single polyline \\(vertex 0 joins 3 or more edges\\)"):
         bpy.ops.rebar_synth.make_rebar(designation="D10", role="main")
+    bpy.ops.curve.primitive_bezier_circle_add(radius=0.2)  # a closed loop would lose its closing side
+    loop = bpy.context.active_object.name  # 'BézierCircle'
+    with pytest.raises(RuntimeError, match=f"curve: '{loop}' is a closed curve; allowed: an open one"):
+        bpy.ops.rebar_synth.make_rebar(designation="D10", role="tie")
 
 
 def test_generate_asks_before_replacing_bars_edited_by_hand_and_leaves_generators_alone(ui):
