@@ -28,11 +28,11 @@ def estimate_line(scene) -> str:
     from ..pipeline.scene_export import MEASURED_AT_COMMIT, estimated_seconds
     from ..scene import read_back
 
-    cameras = [o for o in scene.objects if o.type == "CAMERA"]
+    cameras = read_back.view_cameras(scene)
     if not cameras:
         return "No cameras: Sample Cameras (Capture) or add your own"
     try:
-        model = read_back.one_camera_model(sorted(cameras, key=lambda o: o.name), scene)
+        model = read_back.one_camera_model(cameras, scene)
     except UserError as exc:
         return f"Error: {exc}"
     settings = scene.rebar_synth

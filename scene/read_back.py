@@ -260,9 +260,14 @@ def camera_intrinsics(obj, scene) -> cam.Intrinsics:
                           round(height / 2 + data.shift_y * scale, 6))
 
 
+def view_cameras(scene) -> list:
+    """The scene's cameras that are views of a sample, by name: all but those disabled in renders."""
+    return sorted((o for o in scene.objects if o.type == "CAMERA" and not o.hide_render), key=lambda o: o.name)
+
+
 def scene_cameras(scene) -> tuple[cam.Intrinsics, list[np.ndarray], list[str]]:
     """The scene's cameras (by name): their one camera model, OpenCV camera-to-world poses, names."""
-    cameras = sorted((o for o in scene.objects if o.type == "CAMERA"), key=lambda o: o.name)
+    cameras = view_cameras(scene)
     if not cameras:
         raise UserError("the scene has none; press Sample Cameras or add a camera", field="cameras")
     return one_camera_model(cameras, scene), camera_poses(cameras), [c.name for c in cameras]

@@ -112,8 +112,10 @@ def test_the_export_estimate_comes_from_the_measured_per_view_costs(ui):
     for camera in (o for o in bpy.context.scene.objects if o.type == "CAMERA"):
         camera["rebar_resolution"] = (320, 240)  # the resolution the export renders them at
     assert estimate_line(bpy.context.scene).startswith("48 views at 320x240: about 101 s")
-    bpy.data.objects["View 0007"].data.lens = 30.0
-    assert estimate_line(bpy.context.scene).startswith("Error: cameras: 'View 0007' has fx")
+    bpy.data.objects["View 0007"].hide_render = True  # disabled in renders: no view
+    assert estimate_line(bpy.context.scene).startswith("47 views at 320x240")
+    bpy.data.objects["View 0008"].data.lens = 30.0
+    assert estimate_line(bpy.context.scene).startswith("Error: cameras: 'View 0008' has fx")
 
 
 
