@@ -111,11 +111,12 @@ def _free_uid() -> int:
 
 def _claim_uid(obj) -> None:
     """A copy of a generator (Shift+D copies its properties, its uid too) becomes a generator of its own,
-    so that rebuilding it leaves the original's bars alone; the original is the one of the name it was
-    made or last rebuilt under."""
+    so that rebuilding it leaves the original's bars alone.  The original is the parent of the bars, or
+    where it has none left, the one of the name it was made or last rebuilt under."""
     props = obj.rebar_generator
     twins = [o for o in bpy.data.objects if o != obj and is_generator(o) and o.rebar_generator.uid == props.uid]
-    if twins and props.made_as != obj.name:
+    parents = {o.parent.name for o in bars_of(obj) if o.parent is not None}
+    if twins and (obj.name not in parents if parents else props.made_as != obj.name):
         props.uid, props.built_count, props.skipped_slots = _free_uid(), 0, "[]"
     props.made_as = obj.name
 

@@ -396,10 +396,13 @@ def test_a_copied_generator_builds_its_own_bars_and_a_deleted_ones_bars_stay(ui)
     from rebar_synth.scene import generators
 
     slab = add(bpy, "slab", **SLAB)
-    originals = {o.name: o.as_pointer() for o in generators.bars_of(slab)}
+    slab.name = "Mat"  # renamed (F2) before it was copied
     copy = slab.copy()  # what Shift+D on the generator makes: its properties, uid included
     copy.location.x += 2.0
     slab.users_collection[0].objects.link(copy)
+    slab.rebar_generator.seed = 1  # the original changed first: it keeps its bars' uid
+    assert slab.rebar_generator.uid == 1
+    originals = {o.name: o.as_pointer() for o in generators.bars_of(slab)}
     copy.rebar_generator.bars_x = 3
     assert copy.rebar_generator.uid != slab.rebar_generator.uid
     assert {o.name: o.as_pointer() for o in generators.bars_of(slab)} == originals  # the original's bars
