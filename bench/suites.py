@@ -11,15 +11,15 @@ import os
 from pathlib import Path
 
 from ..formats.staged import write_text
-from . import build_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, tradeoffs
+from . import build_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, site_suite, tradeoffs
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
-ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "photos"))  # `--suite all`: these are their own runs
+ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "photos", "site"))  # `--suite all`: these are their own runs
 
 
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
-        scaleout_size: str = "full", photos_size: str = "full") -> None:
+        scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full") -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
@@ -35,6 +35,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite())
     if "photos" in suites:
         sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size))
+    if "site" in suites:
+        sections["site"] = site_suite.site_report(site_suite.run_site_suite(site_size))
     if "tradeoffs" in suites:
         sections["tradeoffs"] = tradeoffs_section(out, tradeoffs_dir, tradeoffs_size, stamp, executor)
     if "scaleout" in suites:

@@ -209,7 +209,7 @@ def _inspection_arguments(parser) -> None:
                         help="candidate sizes: auto (the design's series), cns, astm, or designations D10,D13,...")
     parser.add_argument("--register", default="auto", choices=("auto", "always", "never"),
                         help="register the scan to the design first (auto: unless nearly all rebar lies on "
-                             "design bars; a tilted result is rejected with a warning)")
+                             "design bars; it turns the scan about Z only)")
 
 
 PHOTO_HELP = ("Photographs: JPEG, PNG or HEIC (with pillow-heif), any size, about 10 to several hundred, with an "
@@ -320,20 +320,22 @@ def _bench_command(commands) -> None:
     bench.add_argument("--benchmarks", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md",
                        help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "photos", "tradeoffs",
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "photos", "site",
+                                            "tradeoffs",
                                             "scaleout"),
                        default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
                             "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
                             "inspect: segmentation, diameters and spacings against the truth; photos: reconstruct from "
-                            "phone-like JPEGs, then inspect, no truth used; tradeoffs: speed "
+                            "phone-like JPEGs, then inspect, no truth used; site: false alarms and missed defects on "
+                            "3 m and 6 m slabs over 8 seeds; tradeoffs: speed "
                             "against accuracy over modes, presets, views and levels of detail; scaleout: samples "
-                            "per hour, local against Dask, 1 and 2 workers, projected to more (these three not in all)")
+                            "per hour, local against Dask, 1 and 2 workers, projected to more (these four not in all)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")
-    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, scaleout samples or "
-                                                                        "photos scenes (default full)")
+    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, scaleout samples, or "
+                                                                        "photos and site scenes (default full)")
     _executor_arguments(bench, "with --suite tradeoffs: where its runs run")
 
 

@@ -38,12 +38,12 @@ MATCH_STATION_M = 0.02
 # Of the points the segmenter calls rebar, this share within IN_FRAME_M of a design bar: the scan is in
 # the design's frame already.  Rebar points, not all points: a photogrammetric scan is mostly ground.
 # Below IN_FRAME_SHARE auto registers; the registered frame is kept only where it puts clearly more rebar on
-# the design (REGISTRATION_GAIN) and stays upright: scans are Z-up by contract (--up, a tag's normal), and a
-# slab's two layers fit nearly as well upside down (a walk capture was turned over and 3.4 degrees round).
+# the design (REGISTRATION_GAIN).  Registration turns about Z only: scans are Z-up by contract (--up, a tag's
+# normal), a slab's two layers fit nearly as well upside down (a walk capture was turned over and 3.4 degrees
+# round, 27 mm RMSE, and accepted), and a sparse photogrammetric cloud let free ICP tilt it 2.6 degrees.
 IN_FRAME_SHARE = 0.9
 NEAR_FRAME_SHARE = 0.5
 REGISTRATION_GAIN = 0.05
-MAX_TILT_DEG = 10.0
 POOR_FIT_RMSE_MM = 10.0  # a registered scan farther than this (RMS, capped) from the design: flagged
 MIN_REGISTRATION_POINTS = 100
 IN_FRAME_M = 0.005
@@ -187,12 +187,6 @@ def _register(points: np.ndarray, on_rebar: np.ndarray, models, mode: str) -> tu
     moved = transform_points(matrix, points)
     after = _share_on_design(moved[on_rebar], distance)
     record.update(fit, rebar_share_after=round(after, 4))
-    if fit["tilt_deg"] > MAX_TILT_DEG:
-        record["warnings"].append(f"registration rejected: it tilts the scan {fit['tilt_deg']:.1f} degrees "
-                                  f"(upside down or on its side; allowed {MAX_TILT_DEG:g}), RMSE "
-                                  f"{fit['fine_rmse_mm']:.1f} mm; inspected as it is")
-        record["decision"] = "rejected: tilted"
-        return points, record
     if mode == "auto" and after < near + REGISTRATION_GAIN:
         record["decision"] = "kept the scan's frame: registration put no more rebar on the design"
         return points, record
@@ -252,7 +246,7 @@ def _icp(points: np.ndarray, surface: np.ndarray, start: np.ndarray, reaches, tr
     matrix = start
     for reach in reaches:
         step, _ = icp_refine(transform_points(matrix, points), surface, max_distance_m=reach, iterations=30,
-                             tree=tree)
+                             tree=tree, upright=True)
         matrix = _compose(step, matrix)
     return matrix
 

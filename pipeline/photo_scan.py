@@ -88,11 +88,11 @@ def reconstruct_photos(images: Path, out: Path, options: PhotoScanOptions,
         except PhotoScanFailed as error:
             failure = error
             details.update(status="failed", reason=error.reason)
-            for name in ("points.ply", "sparse"):
-                target = staging / name
-                shutil.rmtree(target, ignore_errors=True) if target.is_dir() else target.unlink(missing_ok=True)
         (staging / "reconstruction.json").write_text(json.dumps(details, indent=1) + "\n", encoding="utf-8")
     if failure is not None:
+        # An earlier run's scan in the same folder is not this one's: only the record of what was found stays.
+        shutil.rmtree(out / "sparse", ignore_errors=True)
+        (out / "points.ply").unlink(missing_ok=True)
         raise failure
     return details
 

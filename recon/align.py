@@ -121,11 +121,11 @@ def apply(reconstruction, matrix: np.ndarray) -> None:
 
 
 def icp_refine(points: np.ndarray, surface: np.ndarray, max_distance_m: float = 0.005,
-               iterations: int = 20, tree: cKDTree | None = None) -> tuple[np.ndarray, dict]:
+               iterations: int = 20, tree: cKDTree | None = None, upright: bool = False) -> tuple[np.ndarray, dict]:
     """Rigid point-to-point ICP of ``points`` onto samples of the true surface, using pairs within
     ``max_distance_m`` (outliers and unmodelled surroundings stay out).  Returns the 3x4 rigid
     transform and how far it moved the points.  ``tree``: the surface's, built once by a caller
-    that refines many starts."""
+    that refines many starts.  ``upright``: turns about Z only (both clouds are Z-up)."""
     tree = tree if tree is not None else cKDTree(surface)
     total = np.hstack([np.eye(3), np.zeros((3, 1))])
     current = points
@@ -136,7 +136,7 @@ def icp_refine(points: np.ndarray, surface: np.ndarray, max_distance_m: float = 
         paired = np.isfinite(distance)
         if paired.sum() < 10:
             break
-        step = rigid_fit(current[paired], surface[index[paired]])
+        step = (upright_fit if upright else rigid_fit)(current[paired], surface[index[paired]])
         current = transform_points(step, current)
         total = np.hstack([step[:, :3] @ total[:, :3], (step[:, :3] @ total[:, 3] + step[:, 3])[:, None]])
         if np.linalg.norm(step[:, 3]) < 1e-6 and np.allclose(step[:, :3], np.eye(3), atol=1e-7):
@@ -145,6 +145,16 @@ def icp_refine(points: np.ndarray, surface: np.ndarray, max_distance_m: float = 
     angle = np.degrees(np.arccos(np.clip((np.trace(total[:, :3]) - 1) / 2, -1.0, 1.0)))
     return total, {"mean_shift_mm": round(float(shift.mean()) * 1000, 3), "rotation_deg": round(float(angle), 5),
                    "max_distance_mm": max_distance_m * 1000}
+
+
+def upright_fit(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The turn about Z and the translation that best take source onto target (2D Kabsch, mean height)."""
+    source_mean, target_mean = source.mean(0), target.mean(0)
+    a, b = source[:, :2] - source_mean[:2], target[:, :2] - target_mean[:2]
+    angle = np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b))
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.hstack([rotation, (target_mean - rotation @ source_mean)[:, None]])
 
 
 def rigid_fit(source: np.ndarray, target: np.ndarray) -> np.ndarray:

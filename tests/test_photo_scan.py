@@ -90,7 +90,7 @@ def test_the_wrong_exif_focal_length_is_refined_towards_the_lens(survey):
 
 def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
     """At 320x240 the dense cloud holds about 500 points a bar: spacings come out within a few mm where
-    both bars are found (measured 3 of 6, errors -9 to +5 mm), sizes mostly too uncertain to judge.  The
+    both bars are found (3 of 6, errors within 10 mm), sizes mostly too uncertain to judge.  The
     benchmark (bench --suite photos) measures them at a phone's resolution."""
     for visit in ("2026-03-02", "2026-03-09"):
         report = json.loads((survey / visit / "report" / "report.json").read_text())

@@ -1,65 +1,34 @@
 """Inspection at site size: a 3 m x 3 m slab of 21 x 21 D13 bars at 150 mm, built with realistic
-deviations (bars shifted up to 8 mm, bowed up to 6 mm, turned up to 0.15 degrees), seen from above.
-
-The cloud is cheap on purpose: the bars' upper surfaces sampled every 6 mm with 0.7 mm noise, stray
-points around the bars and a ground, as a depth capture gives them (no render).  A clean as-built
-must give no issue, even drifted off the design's frame; every injected defect must be flagged; a
-bar that was never in view is "not seen", not "missing"."""
+deviations and seen from above (pipeline/site_scenes.py: a cheap cloud, no render).  The as-built,
+drifted off the design's frame, must give its injected defects and nothing else; a bar that was
+never in view is "not seen", not "missing".  bench --suite site runs it over seeds and sizes."""
 
 from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 from rebar_synth.inspection import design_check, report_plot
-from rebar_synth.model import defects, layouts
+from rebar_synth.model import defects
 from rebar_synth.model.spec import bar_models
-from rebar_synth.truth.ground_truth import sample_surface
+from rebar_synth.pipeline import site_scenes
 
-SITE = {"bars_x": 21, "bars_y": 21, "spacing_x_m": 0.15, "spacing_y_m": 0.15, "designation_x": "D13",
-        "designation_y": "D13", "chairs": False, "overhang_m": 0.05}
-AS_BUILT = {"jitter_m": 0.008, "bow_m": 0.006, "rotation_deg": 0.15}
-AS_DESIGNED = {"jitter_m": 0.0, "bow_m": 0.0, "rotation_deg": 0.0}
 DEFECTS = [{"type": "shift", "bar": 3, "by_m": 0.04}, {"type": "diameter", "bar": 5}, {"type": "missing", "bar": 10}]
 SEED = 1
 
 
-def _cloud(spec: dict, seed: int, spacing_m: float = 0.006) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    surface = sample_surface(bar_models(spec), density_per_m2=1 / spacing_m ** 2, rng=rng)
-    seen = surface.normals[:, 2] > -0.2  # cameras above see the bars' upper side
-    bars = surface.points[seen] + rng.normal(0, 0.0007, (seen.sum(), 3))
-    stray = bars[rng.choice(len(bars), len(bars) // 30)] + rng.normal(0, 0.012, (len(bars) // 30, 3))
-    low, high = bars.min(0) - 0.2, bars.max(0) + 0.2
-    count = int(np.prod(high[:2] - low[:2]) / (2 * spacing_m) ** 2)
-    ground = np.c_[rng.uniform(low[:2], high[:2], (count, 2)), rng.normal(0, 0.001, count)]
-    return np.vstack([bars, stray, ground])
-
-
-def _drifted(points: np.ndarray) -> np.ndarray:
-    """45 mm and 0.8 degrees off the design's frame, as a tag placed by hand leaves a scan."""
-    angle = np.radians(0.8)
-    turn = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
-    return points @ turn.T + [0.045, -0.03, 0.01]
-
-
 @pytest.fixture(scope="module")
-def design() -> dict:
-    return layouts.make_spec("slab", SEED, SITE | AS_DESIGNED)
+def slab() -> tuple[dict, dict]:
+    return site_scenes.site_slab(3.0, SEED)
 
 
-@pytest.fixture(scope="module")
-def as_built() -> dict:
-    return layouts.make_spec("slab", SEED, SITE | AS_BUILT)
-
-
-def test_a_site_slab_drifted_off_the_design_gives_exactly_its_injected_defects(design, as_built, tmp_path):
+def test_a_site_slab_drifted_off_the_design_gives_exactly_its_injected_defects(slab, tmp_path):
     """Registration, no false alarm on the 42 bars and 40 spacings, every defect flagged with its evidence,
     and a bar never in view reported not seen: one inspection, as the slab's time is spent once."""
+    design, as_built = slab
     built = defects.apply(as_built, DEFECTS)
-    points = _drifted(_cloud(built, SEED))
+    points = site_scenes.drifted(site_scenes.cloud_from_above(built, SEED))
     last_y_bar = max((m for m in bar_models(design) if m.role == "distribution"), key=lambda m: m.points[0, 0])
     # The last bar along y was never in view: the capture stopped short of it.
     points = points[points[:, 0] < last_y_bar.points[0, 0] - 0.06]
