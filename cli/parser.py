@@ -396,7 +396,8 @@ def _capture_arguments(parser) -> None:
     parser.add_argument("--resolution", help="WxH in pixels (default 640x480)")
     parser.add_argument("--preset", choices=RENDER_PRESETS,
                         help="render preset (default auto: draft, or standard where ribs are modelled)")
-    parser.add_argument("--sampler", default="orbit", choices=SAMPLERS, help="camera sampler (default: orbit)")
+    parser.add_argument("--sampler", default="auto", choices=("auto", *SAMPLERS),
+                        help="camera sampler (default auto: lanes over a slab, orbit around a column, wall or beam)")
     parser.add_argument("--distance", help="camera distance in m, NEAR-FAR or one value "
                                            "(default: 0.6-0.8, columns 0.3-0.5)")
     parser.add_argument("--images", action=argparse.BooleanOptionalAction, default=None,
