@@ -66,3 +66,15 @@ def test_a_plain_millimetre_tolerance_is_allowed_and_a_bad_one_names_its_flag():
         design_check.Tolerances(spacing_ratio=1.5).check()
     with pytest.raises(design_check.UserError, match="--spacing-tolerance-mm"):
         design_check.Tolerances(spacing_mm=0.0, spacing_ratio=0.0).check()
+
+
+def test_the_site_benchmark_report_says_what_its_rows_hold():
+    from rebar_synth.bench.site_suite import site_report
+
+    row = {"side_m": 3.0, "seed": 0, "bars": 42, "spacings_measured": 40, "spacings": 40, "registered": True,
+           "warnings": [], "seconds": 60.0, "peak_mb": 900.0}
+    clean = site_report({"size": "quick", "rows": [row | {"case": "clean", "false": [], "missed": []},
+                                                     row | {"case": "defects", "false": [], "missed": []}]})
+    assert "| 3 m | clean | 1 | 42 | 0 (0) | 0 | 40 of 40 |" in clean and "no false issue in 2 inspections" in clean
+    wrong = site_report({"size": "quick", "rows": [row | {"case": "clean", "false": ["missing:7"], "missed": []}]})
+    assert "| 3 m | clean | 1 | 42 | 1 (1) |" in wrong and "seed 0, clean: false missing:7; missed -." in wrong
