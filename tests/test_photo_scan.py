@@ -113,6 +113,7 @@ def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
     ("no_focal_length", "have no EXIF focal length nor 35 mm equivalent; give --camera"),
     ("blurred", "of 12 images are blurred"),
     ("tag_covered", "tag 36h11 not detected in any of 12 images; seen at most"),
+    ("tag_in_one_view", "seen in only one of"),
 ])
 def test_photographs_that_give_no_scan_say_why_on_one_line_and_exit_3(site, tmp_path, case, message):
     without = case == "no_focal_length"
@@ -120,12 +121,20 @@ def test_photographs_that_give_no_scan_say_why_on_one_line_and_exit_3(site, tmp_
                           None if without else 4.2, blur_px=6.0 if case == "blurred" else 0.0)
     if case == "tag_covered":
         _cover_the_tag(photos)
+    kept = ("IMG_0002.jpg", "IMG_0009.jpg", "IMG_0010.jpg", "IMG_0011.jpg")  # of these, only 9 sees the tag
+    if case == "tag_in_one_view":
+        for path in photos.glob("*.jpg"):
+            if path.name not in kept:
+                path.unlink()
     out = tmp_path / "scan"
     result = run_cli("reconstruct", "--images", str(photos), "--out", str(out), "--apriltag-mm", "150")
     assert result.returncode == 3, result.stderr
     assert result.stderr.startswith("unusable: ") and result.stderr.count("\n") == 1 and message in result.stderr
     details = json.loads((out / "reconstruction.json").read_text())
-    assert details["status"] == "failed" and message in details["reason"] and len(details["images"]) == 12
+    assert details["status"] == "failed" and message in details["reason"]
+    assert len(details["images"]) == (len(kept) if case == "tag_in_one_view" else 12)
+    if case == "tag_in_one_view":
+        assert "(IMG_0009.jpg)" in result.stderr and details["apriltag"]["seen"] == {"0": ["IMG_0009.jpg"]}
     assert not (out / "points.ply").exists()
 
 
