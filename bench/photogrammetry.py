@@ -29,12 +29,17 @@ SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
 SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
                "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--sampler", "walk",
                "--distance", "0.5-0.6", "--resolution", "320x240", "--views", "12"]
-SWEEPS = [("views", "4,8,12,24"), ("ground", "none,soil,concrete")]
+# Where the bars stop being reconstructed (issue 15): bar size, spacing, distance and pixels, then the capture
+SWEEPS = [("diameter", "D10,D16,D25,D32"), ("spacing", "0.05,0.1,0.15,0.25"), ("distance", "0.4,0.6,0.8,1.0"),
+          ("resolution", "320x240,480x360,640x480"), ("views", "4,8,12,24"), ("ground", "none,soil,concrete")]
 SWEEP_SEEDS = 2
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
-SAMPLE_MINUTES_TARGET = 10.0
+SAMPLE_MINUTES_TARGET = 6.0  # issue 15's targets, from here to FATTENED_TARGET
 ACCURACY_TARGET_MM = 1.0
 COMPLETENESS_TARGET = 0.7
+BAR_COMPLETENESS_TARGET = 0.8
+REBAR_MEDIAN_TARGET_MM = 0.5
+FATTENED_TARGET = 0.02
 TAG_SCALE_TARGET = 0.0025  # the inspection paper's 0.25 % on a column
 USABLE_RULE = (f"a cloud covering at least {usability.MIN_BAR_COMPLETENESS * 100:g} % of the "
                f"visible bar surface, cameras under {usability.MAX_CAMERA_RMSE_MM:g} mm RMS from the truth and every "
@@ -88,6 +93,7 @@ def _run_row(run: dict) -> str:
               f"{_cell(photo.get('alignment', {}).get('camera_rmse_mm'))} | {m.get('points', 0):,} | "
               f"{_cell(quality.get('accuracy_median_mm'))} / {_cell(quality.get('accuracy_p95_mm'))} | "
               f"{_cell(quality.get('completeness'), '{:.1%}')} ({_cell(quality.get('completeness_bars'), '{:.1%}')}) | "
+              f"{_cell(quality.get('fattened_share'), '{:.1%}')} | {_cell(quality.get('rebar_median_mm'))} | "
               f"{_cell(quality.get('f_score'))} | {_tag_text(photo.get('apriltag', {}))} | "
               f"{_yes(usable_of(m)['ok'])} |")
 
@@ -99,12 +105,19 @@ def _targets(run: dict) -> list[str]:
     tag = m.get("photogrammetry", {}).get("apriltag", {})
     usable = usable_of(m)
     accuracy, completeness = quality.get("accuracy_median_mm"), quality.get("completeness")
+    bars, rebar, fattened = (quality.get(k) for k in ("completeness_bars", "rebar_median_mm", "fattened_share"))
     lines = [f"| {name}: a whole sfm-mvs sample under {SAMPLE_MINUTES_TARGET:g} minutes | "
              f"{m['total_seconds'] / 60:.1f} min | {_yes(m['total_seconds'] < SAMPLE_MINUTES_TARGET * 60)} |",
              f"| {name}: median accuracy <= {ACCURACY_TARGET_MM:g} mm | {_cell(accuracy)} mm | "
              f"{_yes(accuracy is not None and accuracy <= ACCURACY_TARGET_MM)} |",
              f"| {name}: completeness >= {COMPLETENESS_TARGET * 100:g} % at 2 mm | {_cell(completeness, '{:.1%}')} | "
              f"{_yes(completeness is not None and completeness >= COMPLETENESS_TARGET)} |",
+             f"| {name}: bar completeness >= {BAR_COMPLETENESS_TARGET * 100:g} % at 2 mm | "
+             f"{_cell(bars, '{:.1%}')} | {_yes(bars is not None and bars >= BAR_COMPLETENESS_TARGET)} |",
+             f"| {name}: rebar-labelled points a median <= {REBAR_MEDIAN_TARGET_MM:g} mm from their bar | "
+             f"{_cell(rebar)} mm | {_yes(rebar is not None and rebar <= REBAR_MEDIAN_TARGET_MM)} |",
+             f"| {name}: fattened points <= {FATTENED_TARGET * 100:g} % of the points near bars | "
+             f"{_cell(fattened, '{:.1%}')} | {_yes(fattened is not None and fattened <= FATTENED_TARGET)} |",
              f"| {name}: usable output | {'; '.join(usable['failures']) or 'every check passed'} | "
              f"{_yes(usable['ok'])} |"]
     if tag:
@@ -116,12 +129,15 @@ def _targets(run: dict) -> list[str]:
 def sfm_report(runs: list[dict]) -> str:
     head = ("| pose source | status | render s | data pass s | " + " | ".join(f"{s} s" for s in STAGES)
             + " | labels s | total s | peak RSS MB | registered | camera RMSE mm | points | accuracy median / p95 mm "
-            "| completeness (bars) | F-score | AprilTag scale error | usable |")
+            "| completeness (bars) | fattened | rebar to bar mm | F-score | AprilTag scale error | usable |")
     lines = ["", "## Photogrammetry (sfm-mvs): seconds, memory and accuracy per stage", "",
              f"`sample {' '.join(SFM_BASE)}` (+ `--pose-source known` for the second row): {_method(runs)}. "
              "Accuracy is the distance of the fused points to the true surfaces "
              "(bars or ground); completeness the share of the visible true surface inside the sample's crop "
              "(the bars and 0.25 m around them) with a point within 2 mm; bars: of the visible bar surface. "
+             "Fattened: of the points within 10 mm of a bar, the share over 2 mm from every true surface (ground "
+             "beside a bar at the bar's depth); rebar to bar: the median distance of the rebar-labelled points to "
+             "their bar. "
              f"Usable: {USABLE_RULE}.", "",
              head, "|" + "---|" * (head.count("|") - 1)]
     lines += [_run_row(run) for run in runs]
@@ -157,7 +173,7 @@ def sweep_finding(table: list[dict]) -> str:
         sentences.append(f"at {', '.join(none_made)} no run made a cloud: the sample holds the capture and the "
                          "reason, no points, and `sample` exits 3")
     for key, what, fmt in (("accuracy_median_mm", "median accuracy", "{:.2f} mm"),
-                           ("completeness_bars", "bar completeness", "{:.1%}")):
+                           ("completeness_bars", "bar completeness", "{:.1%}"), ("fattened_share", "fattening", "{:.1%}")):
         ends = _extremes(table, key)
         if ends and ends[0][key] == ends[1][key]:
             sentences.append(f"{what} of the reconstructed runs is {fmt.format(ends[0][key])} at every value")
@@ -170,12 +186,13 @@ def sweep_finding(table: list[dict]) -> str:
 
 def sweep_table(factor: str, table: list[dict]) -> list[str]:
     lines = [f"### {factor}", "", f"![{factor}](benchmarks/sweep_{factor}.png)", "",
-             "| value | usable | reconstructed | median accuracy mm | completeness | bar completeness | "
-             "camera RMSE mm | why not usable |", "|---|---|---|---|---|---|---|---|"]
+             "| value | usable | reconstructed | median accuracy mm | completeness | bar completeness | fattened | "
+             "camera RMSE mm | why not usable |", "|---|---|---|---|---|---|---|---|---|"]
     for line in table:
         lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
                      f"{line['reconstructed']} of {line['runs']} | {_cell(line['accuracy_median_mm'])} | "
                      f"{_cell(line['completeness'], '{:.1%}')} | {_cell(line['completeness_bars'], '{:.1%}')} | "
+                     f"{_cell(line.get('fattened_share'), '{:.1%}')} | "
                      f"{_cell(line['camera_rmse_mm'])} | {'; '.join(line['reasons']) or '-'} |")
     return lines + ["", f"Finding: {sweep_finding(table)}.", ""]
 

@@ -31,7 +31,7 @@ FACTORS = {
 }
 COLUMNS = ("factor", "value", "seed", "status", "reason", "usable", "usable_failures", "registration_ratio",
            "camera_rmse_mm", "accuracy_median_mm", "accuracy_p95_mm", "completeness", "completeness_bars", "f_score",
-           "points", "total_seconds")
+           "fattened_share", "rebar_median_mm", "points", "total_seconds")
 
 
 def run_sweep(out: Path, factor: str, values: list[str], seeds: int, first_seed: int, sample_args: list[str],
@@ -66,7 +66,8 @@ def _row(factor: str, value: str, seed: int, metrics: dict | str) -> dict:
         "camera_rmse_mm": photo.get("alignment", {}).get("camera_rmse_mm"),
         "accuracy_median_mm": quality.get("accuracy_median_mm"), "accuracy_p95_mm": quality.get("accuracy_p95_mm"),
         "completeness": quality.get("completeness"), "completeness_bars": quality.get("completeness_bars"),
-        "f_score": quality.get("f_score"), "points": metrics.get("points"),
+        "f_score": quality.get("f_score"), "fattened_share": quality.get("fattened_share"),
+        "rebar_median_mm": quality.get("rebar_median_mm"), "points": metrics.get("points"),
         "total_seconds": metrics.get("total_seconds")}
 
 
@@ -91,6 +92,7 @@ def summary(values: list[str], rows: list[dict]) -> list[dict]:
                     "accuracy_median_mm": _mean(reconstructed, "accuracy_median_mm"),
                     "completeness": _mean(reconstructed, "completeness"),
                     "completeness_bars": _mean(reconstructed, "completeness_bars"),
+                    "fattened_share": _mean(reconstructed, "fattened_share"),
                     "camera_rmse_mm": _mean(reconstructed, "camera_rmse_mm"), "reasons": reasons})
     return out
 

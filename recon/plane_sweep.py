@@ -166,6 +166,32 @@ def _refine(result: _Winner, matcher: Matcher, step_px: float, span: int = 2) ->
                    np.where(found, refined, 0).astype(np.float32), result.curvature)
 
 
+def _settle_edges(result: _Winner, matcher: Matcher, options: StereoOptions) -> _Winner:
+    """Each pixel near a depth edge takes the nearest or the farthest depth around it where its own
+    colour, with no window, agrees better with the neighbours there.
+
+    A window that straddles a bar's edge matches the bar, so the ground beside a bar takes the bar's
+    depth (fattening) and a thin bar's pixels can take the ground's.  The pixel's own colour is
+    not fooled: the ground beside a bar, put at the bar's depth, lands on some other ground in the
+    neighbours.  The candidates are the depths found within ``edge_window`` px, which reaches past
+    the windows' support; a pixel moves only if its colour agrees ``edge_margin`` gray levels better.
+    """
+    kernel = np.ones((options.edge_window, options.edge_window), np.uint8)
+    found = result.rho > 0
+    farthest = cv2.erode(np.where(found, result.rho, np.float32(np.inf)), kernel)
+    nearest = cv2.dilate(np.where(found, result.rho, np.float32(0)), kernel)
+    own = matcher.residual(result.rho)
+    rho = result.rho.copy()
+    best = own
+    for candidate in (farthest, nearest):
+        usable = found & np.isfinite(candidate) & (candidate > 0) & (np.abs(candidate - result.rho) > 0.01 * result.rho)
+        residual = matcher.residual(np.where(usable, candidate, result.rho).astype(np.float32))
+        better = usable & (residual < best - options.edge_margin)
+        rho = np.where(better, candidate, rho)
+        best = np.where(better, residual, best)
+    return _Winner(result.score, rho.astype(np.float32), result.curvature)
+
+
 def _fill_holes(rho: np.ndarray, rounds: int = 8) -> np.ndarray:
     """Inverse depth with holes grown over from their neighbours, so windows near a hole warp sensibly."""
     filled = rho.copy()
@@ -199,6 +225,8 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray, camera_to_worl
     result = _combine([_sweep(f, matcher.plane, rho_limits) for f in families], options.fronto_advantage)
     for _ in range(options.refine):
         result = _refine(result, matcher, options.refine_step_px)
+    if options.edge_window > 1:
+        result = _settle_edges(result, matcher, options)
     valid = (result.rho > 0) & (result.score >= options.min_score) & (result.curvature >= options.min_curvature)
     valid &= matcher.texture >= options.min_texture
     valid &= matcher.seen_by(result.rho, options.norm_window // 2 + options.match_window // 2) >= matcher.keep
@@ -219,9 +247,11 @@ def drop_grazing(depth: np.ndarray, normals: np.ndarray, rays: np.ndarray, max_i
 
     Plane windows distort on grazing surfaces (a bar's flanks).  On a 10 cm cylinder the share of
     pixels off by more than 1 % was 0.1 % below 50 degrees, 1.5 % at 50-60, 13 % at 60-70, 35 % at
-    70-80.  On the demo renders 75 rather than 80 degrees kept 63 % instead of 74 % of the bar
-    pixels, 88.1 % instead of 87.4 % of them within 1 %: the bars are thin, and their fitted
-    normals lean where the window reaches the ground.
+    70-80.  But the normals are fitted over ``normal_window`` px, and a bar seen from above is
+    narrower than that: its fitted normals lean where the window reaches the ground, and at 75
+    degrees the check dropped 57 % of the bar pixels of a lanes capture (13 views of the slab
+    default at 640 x 480).  At 85 degrees its fused bar completeness rose from 19.6 to 54.6 %
+    (90 degrees: 54.7 %) for a precision of 0.967 instead of 0.988.
     """
     cosine = -np.einsum("ahw,hwa->hw", rays, normals) / np.linalg.norm(rays, axis=0)
     keep = (depth > 0) & (cosine >= math.cos(math.radians(max_incidence_deg)))

@@ -32,7 +32,6 @@ class StereoOptions:
     # A 1 px match window instead of 3: 78.8 %, 38.1 %, 0.909 (with 5 and 3).
     norm_window: int = 3  # px, local mean and contrast normalisation
     match_window: int = 3  # px, normalised products summed per neighbour
-    shift_window: int = 0  # px: each neighbour's score is the best of the windows holding the pixel (0: centred)
     keep_best: float = 0.5  # share of the neighbours whose scores are averaged
     guide_radius: int = 3  # px, edge-aware aggregation of the merged score
     guide_eps: float = 1e-3  # guided filter regulariser, guide in [0, 1]
@@ -44,11 +43,16 @@ class StereoOptions:
     fronto_advantage: float = 0.1  # score a fronto plane needs over the scene plane to replace it
     refine: int = 1  # rounds of per-pixel surface refinement (0: none; each round adds noise on flat ground)
     refine_step_px: float = 1.0
+    # depth edges (plane_sweep.py _settle_edges).  On 13 lanes views of the slab default at 640 x 480,
+    # fused: bar completeness 54.6 -> 54.9 %, fattened 19.2 -> 18.2 %, rebar to bar 0.93 -> 0.91 mm;
+    # a margin of 2 gray levels moved more bar pixels wrongly than it saved
+    edge_window: int = 11  # px: where a pixel looks for the depths around it (0: off)
+    edge_margin: float = 5.0  # gray levels its own colour must agree better by to move
     # validity
     min_texture: float = 1.0  # gray levels of local contrast in the (blurred) reference
     min_score: float = 0.1
     min_curvature: float = 0.002  # of the score between planes: flat maxima are ambiguous
-    max_incidence_deg: float = 75.0  # between the ray and the fitted normal
+    max_incidence_deg: float = 85.0  # between the ray and the fitted normal (see drop_grazing)
     normal_window: int = 9  # px, plane fit for normals (7: 1.6 deg median error on a plane, 9: 1.3)
     # geometric filter
     min_consistent: int = 2  # neighbours whose depth must confirm a pixel
