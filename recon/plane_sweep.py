@@ -166,32 +166,6 @@ def _refine(result: _Winner, matcher: Matcher, step_px: float, span: int = 2) ->
                    np.where(found, refined, 0).astype(np.float32), result.curvature)
 
 
-def _settle_edges(result: _Winner, matcher: Matcher, options: StereoOptions) -> _Winner:
-    """Each pixel near a depth edge takes the nearest or the farthest depth around it where its own
-    colour, with no window, agrees better with the neighbours there.
-
-    A window that straddles a bar's edge matches the bar, so the ground beside a bar takes the bar's
-    depth (fattening) and a thin bar's pixels can take the ground's.  The pixel's own colour is
-    not fooled: the ground beside a bar, put at the bar's depth, lands on some other ground in the
-    neighbours.  The candidates are the depths found within ``edge_window`` px, which reaches past
-    the windows' support; a pixel moves only if its colour agrees ``edge_margin`` gray levels better.
-    """
-    kernel = np.ones((options.edge_window, options.edge_window), np.uint8)
-    found = result.rho > 0
-    farthest = cv2.erode(np.where(found, result.rho, np.float32(np.inf)), kernel)
-    nearest = cv2.dilate(np.where(found, result.rho, np.float32(0)), kernel)
-    own = matcher.residual(result.rho)
-    rho = result.rho.copy()
-    best = own
-    for candidate in (farthest, nearest):
-        usable = found & np.isfinite(candidate) & (candidate > 0) & (np.abs(candidate - result.rho) > 0.01 * result.rho)
-        residual = matcher.residual(np.where(usable, candidate, result.rho).astype(np.float32))
-        better = usable & (residual < best - options.edge_margin)
-        rho = np.where(better, candidate, rho)
-        best = np.where(better, residual, best)
-    return _Winner(result.score, rho.astype(np.float32), result.curvature)
-
-
 def _fill_holes(rho: np.ndarray, rounds: int = 8) -> np.ndarray:
     """Inverse depth with holes grown over from their neighbours, so windows near a hole warp sensibly."""
     filled = rho.copy()
@@ -225,8 +199,6 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray, camera_to_worl
     result = _combine([_sweep(f, matcher.plane, rho_limits) for f in families], options.fronto_advantage)
     for _ in range(options.refine):
         result = _refine(result, matcher, options.refine_step_px)
-    if options.edge_window > 1:
-        result = _settle_edges(result, matcher, options)
     valid = (result.rho > 0) & (result.score >= options.min_score) & (result.curvature >= options.min_curvature)
     valid &= matcher.texture >= options.min_texture
     valid &= matcher.seen_by(result.rho, options.norm_window // 2 + options.match_window // 2) >= matcher.keep

@@ -134,7 +134,6 @@ class Matcher:
         self.guided = _Guided(grays[0], options.guide_radius, options.guide_eps)
         self.keep = max(1, int(round(len(self.sources) * options.keep_best)))
         self.window = options.match_window
-        self.grays = grays[0], [_source(g, K, camera_to_world[ref], camera_to_world[n]) for g, n in zip(grays[1:], neighbours)]
 
     def _merge(self, warped) -> np.ndarray:
         scores = [_box(self.reference * w, self.window) for w in warped]
@@ -145,14 +144,6 @@ class Matcher:
 
     def depth(self, rho: np.ndarray) -> np.ndarray:
         return self._merge(_warp_depth(s, rho) for s in self.sources)
-
-    def residual(self, rho: np.ndarray) -> np.ndarray:
-        """Per pixel, with no window, the gray-level difference to the neighbours at inverse depth rho:
-        the mean of the ``keep`` smallest (an occluded neighbour drops out).  What a window cannot tell
-        apart at a depth edge, a pixel's own colour can."""
-        reference, sources = self.grays
-        differences = [-np.abs(reference - _warp_depth(s, rho)) for s in sources]
-        return -_mean_of_best(differences, self.keep)
 
     def seen_by(self, rho: np.ndarray, margin: float) -> np.ndarray:
         """How many neighbours see each pixel's point, ``margin`` px inside their border."""

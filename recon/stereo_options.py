@@ -43,11 +43,6 @@ class StereoOptions:
     fronto_advantage: float = 0.1  # score a fronto plane needs over the scene plane to replace it
     refine: int = 1  # rounds of per-pixel surface refinement (0: none; each round adds noise on flat ground)
     refine_step_px: float = 1.0
-    # depth edges (plane_sweep.py _settle_edges).  On 13 lanes views of the slab default at 640 x 480,
-    # fused: bar completeness 54.6 -> 54.9 %, fattened 19.2 -> 18.2 %, rebar to bar 0.93 -> 0.91 mm;
-    # a margin of 2 gray levels moved more bar pixels wrongly than it saved
-    edge_window: int = 11  # px: where a pixel looks for the depths around it (0: off)
-    edge_margin: float = 5.0  # gray levels its own colour must agree better by to move
     # validity
     min_texture: float = 1.0  # gray levels of local contrast in the (blurred) reference
     min_score: float = 0.1

@@ -39,7 +39,8 @@ SFM_DETAILS = {
     "apriltag": {"scale": 0.0651, "family": "36h11", "scale_error": 0.00012},
 }
 SFM_QUALITY = {"points": 120038, "tolerance_mm": 2.0, "accuracy_median_mm": 0.3239, "accuracy_p95_mm": 1.5383,
-               "precision": 0.9682, "completeness": 0.7936, "completeness_bars": 0.1773, "f_score": 0.8722}
+               "precision": 0.9682, "completeness": 0.7936, "completeness_bars": 0.1773, "f_score": 0.8722,
+               "fattened_share": 0.181, "rebar_median_mm": 0.911}
 STAMP = Stamp("abc1234", "2026-01-02", "python -m rebar_synth bench --suite tradeoffs", "a test machine", "5.0.1")
 
 
@@ -193,7 +194,10 @@ def sfm_runs(depth_metrics, **paths) -> list[dict]:
 
 
 @pytest.mark.parametrize("path, good, bad, target", [
-    ("total_seconds", 599.0, 601.0, "gt-align: a whole sfm-mvs sample under 10 minutes"),
+    ("total_seconds", 359.0, 361.0, "gt-align: a whole sfm-mvs sample under 6 minutes"),
+    ("quality__completeness_bars", 0.8, 0.79, "gt-align: bar completeness >= 80 %"),
+    ("quality__rebar_median_mm", 0.5, 0.51, "gt-align: rebar-labelled points a median"),
+    ("quality__fattened_share", 0.02, 0.021, "gt-align: fattened points"),
     ("quality__accuracy_median_mm", 1.0, 1.01, "gt-align: median accuracy"),
     ("quality__completeness", 0.7, 0.69, "gt-align: completeness >= 70 %"),
     ("photogrammetry__apriltag__scale_error", -0.0025, 0.0026, "gt-align: AprilTag scale error"),

@@ -228,11 +228,14 @@ def test_cylinder_depth_within_one_percent(cylinder, sweep):
     depth, _ = cylinder.view_depth(dc.StereoOptions(sweep=sweep))
     truth, surface = cylinder.depths[0], cylinder.surface[0]
     share, error = report(f"cylinder, {sweep}", depth, truth, surface == 0)
-    # measured (fronto, auto): valid 85.5 %, 85.6 %; within 1 % 99.97 % on the cylinder, 100 % behind it
-    assert share >= 0.82
-    assert np.mean(error < 0.01) >= 0.997
+    # measured (fronto, auto): valid 97.9 %, 97.9 %; within 1 % 96.9 %, 96.4 % on the cylinder.  The grazing
+    # check allows 85 degrees (plane_sweep.drop_grazing: at 75 it kept 85.5 % at 99.97 %, and dropped most
+    # of a thin bar): its flanks are kept, a few of them off by over 1 %, for 94.8 % of the cylinder right
+    # instead of 85.5 %
+    assert share >= 0.95
+    assert np.mean(error < 0.01) >= 0.955
     _, ground_error = report(f"plane behind the cylinder, {sweep}", depth, truth, surface == 1)
-    assert np.mean(ground_error < 0.01) >= 0.997
+    assert np.mean(ground_error < 0.01) >= 0.995  # measured 99.67 %, 99.64 % (99.9 % at 75 degrees)
 
 
 def test_plane_normals_within_a_few_degrees(ground):
@@ -388,5 +391,5 @@ def test_both_plane_families_on_a_cylinder_lying_on_the_ground(width, height):
         error = relative_error(depth, scene.depths[0])[depth > 0]
         print(f"{width} x {height}, {sweep} planes: {seconds:.2f} s per view, {details['planes']} planes, "
               f"valid {np.mean(depth > 0):.1%}, within 1 % {np.mean(error < 0.01):.2%}")
-        assert np.mean(depth > 0) > 0.8  # measured 85.9 % at 320 x 240, both families
-        assert np.mean(error < 0.01) > 0.995  # measured 99.99 and 100 %
+        assert np.mean(depth > 0) > 0.85  # measured 91.1-92.2 %
+        assert np.mean(error < 0.01) > 0.985  # measured 98.9-99.6 % (flanks kept: see the cylinder test)

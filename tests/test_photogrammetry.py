@@ -52,23 +52,29 @@ def test_sfm_registers_the_small_scene_and_its_cameras_align_within_1_mm(metrics
 def test_dense_points_lie_on_the_true_surfaces(sfm_sample, metrics):
     quality = metrics["quality"]
     # Shares of points within 2 mm of a true surface (precision) and of the true surface within 2 mm of a
-    # point (completeness); at 320x240 a pixel is 2-4 mm.  Measured 0.93 and 0.71 (0.70 with the tag's
-    # poses; the sweep's 12-24 views measure 0.73-0.80).
-    assert quality["precision"] == pytest.approx(0.93, abs=0.03), quality
-    assert quality["completeness"] == pytest.approx(0.71, abs=0.06), quality
+    # point (completeness); at 320x240 a pixel is 2-4 mm.  Measured 0.90 and 0.74.
+    assert quality["precision"] == pytest.approx(0.90, abs=0.03), quality
+    assert quality["completeness"] == pytest.approx(0.74, abs=0.06), quality
+    # The bars (issue 15): a D10 bar is 4 px wide here and its matching windows hold the ground 50 mm
+    # below, so at 320x240 the bars are the weak part (BENCHMARKS.md has the slab default at 640x480).
+    # Measured: 27.3 % of the visible bar surface covered; 57.5 % of the points within 10 mm of a bar
+    # are over 2 mm from every true surface (fattened); the rebar-labelled points a median 2.06 mm from
+    # their bar.
+    assert quality["completeness_bars"] == pytest.approx(0.27, abs=0.06), quality
+    assert quality["fattened_share"] == pytest.approx(0.58, abs=0.08), quality
+    assert quality["rebar_median_mm"] == pytest.approx(2.06, abs=0.4), quality
     spec = json.loads((sfm_sample / "spec.json").read_text())
     points = ply.read(sfm_sample / "points.ply")
     _, to_bars = BarDistance(bar_models(spec)).query(ply.xyz_of(points), exact_within=0.05)
     on_bars = points["instance"] > 0
-    assert on_bars.sum() > 3000  # the bars themselves were reconstructed, not only the ground (measured 3,509)
-    # A D10 bar is 4 px wide here and its matching windows hold the ground 50 mm below: bar points
-    # are the weak part at 320x240 (BENCHMARKS.md has them at 640x480).  Measured 2.5 mm.
-    assert np.median(to_bars[on_bars]) < 3e-3
+    assert on_bars.sum() > 6000  # the bars themselves were reconstructed, not only the ground (measured 8,362)
+    # the labels' own distances agree with the analytic ones
+    assert np.median(to_bars[on_bars]) * 1000 == pytest.approx(quality["rebar_median_mm"], abs=0.01)
 
 
 def test_labels_on_the_dense_cloud_agree_with_the_papers_nearest_neighbour_labels(metrics):
     assert metrics["label_agreement_nearest_neighbour"] >= 0.999  # measured 0.9998
-    assert metrics["labels"]["rebar_points"] == pytest.approx(3500, rel=0.15)  # measured 3,509
+    assert metrics["labels"]["rebar_points"] == pytest.approx(8400, rel=0.15)  # measured 8,362
 
 
 def test_apriltag_calibration_recovers_the_true_scale_within_a_quarter_percent(metrics):
@@ -95,10 +101,10 @@ def test_pose_source_apriltag_places_the_model_without_the_true_cameras(tmp_path
                      timeout=900)
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
-    # measured -0.123 %; a camera error of 1.06 mm (measured, not used to place the model); precision 0.93
+    # measured -0.14 %; a camera error of 1.09 mm (measured, not used to place the model); precision 0.885
     assert abs(metrics["photogrammetry"]["apriltag"]["scale_error"]) <= 0.0025
     assert metrics["photogrammetry"]["alignment"]["camera_rmse_mm"] <= 2.5
-    assert metrics["quality"]["precision"] == pytest.approx(0.93, abs=0.03), metrics["quality"]
+    assert metrics["quality"]["precision"] == pytest.approx(0.885, abs=0.03), metrics["quality"]
 
 
 def test_pose_source_known_triangulates_with_the_exact_poses(tmp_path):
@@ -107,10 +113,10 @@ def test_pose_source_known_triangulates_with_the_exact_poses(tmp_path):
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["photogrammetry"]["sfm"]["mapper"] == "known poses"
-    # measured 3,191 sparse points, precision 0.96, completeness 0.78
+    # measured 3,192 sparse points, precision 0.93, completeness 0.81
     assert metrics["photogrammetry"]["sfm"]["sparse_points"] > 2700
-    assert metrics["quality"]["precision"] == pytest.approx(0.96, abs=0.03), metrics["quality"]
-    assert metrics["quality"]["completeness"] == pytest.approx(0.78, abs=0.06), metrics["quality"]
+    assert metrics["quality"]["precision"] == pytest.approx(0.93, abs=0.03), metrics["quality"]
+    assert metrics["quality"]["completeness"] == pytest.approx(0.81, abs=0.06), metrics["quality"]
 
 
 def test_a_capture_sfm_cannot_register_fails_with_its_reason_and_no_labelled_file(tmp_path):
