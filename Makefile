@@ -18,8 +18,9 @@ $(STAMP): requirements.txt
 demo: $(STAMP)
 	$(PY) -m rebar_synth sample --layout slab --seed 0 --mode sfm-mvs --views 48 --resolution 480x360 --apriltag-mm 80 --out out/demo
 
+# Each test file runs whole in one of two workers: its module fixtures (a rendered sample) are made once.
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadfile
 
 bench: $(STAMP)
 	$(PY) -m rebar_synth bench
