@@ -174,6 +174,11 @@ def _tail(values: np.ndarray, highest: bool) -> float:
     return float(ordered[-k] if highest else ordered[k - 1])
 
 
+def _margin(low: float, high: float, tolerance: float) -> float:
+    """How far a sweep's height range is widened past its ends: a tenth of it and twice the inlier distance."""
+    return 0.1 * (high - low) + 2 * tolerance
+
+
 @dataclass(frozen=True)
 class ScenePlane:
     """The dominant plane of the sparse points (the ground)."""
@@ -191,7 +196,7 @@ class ScenePlane:
         """The same plane swept up to at least ``top`` (widened as the points' range is)."""
         if top <= self.heights[1]:
             return self
-        return ScenePlane(self.normal, (self.heights[0], top + 0.1 * (top - self.heights[0]) + 2 * self.tolerance),
+        return ScenePlane(self.normal, (self.heights[0], top + _margin(self.heights[0], top, self.tolerance)),
                           self.inlier_share, self.tolerance)
 
 
@@ -221,7 +226,7 @@ def dominant_plane(points: np.ndarray | None, camera_centres: np.ndarray, iterat
     # what a coarse sweep finds.
     heights = points @ normal
     low, high = float(np.percentile(heights, 1)), _tail(heights, highest=True)
-    widen = 0.1 * (high - low) + 2 * tolerance
+    widen = _margin(low, high, tolerance)
     return ScenePlane(normal, (float(low - widen), float(high + widen)), float(inliers.mean()), tolerance)
 
 

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .ground_truth import BarDistance
+from .labels import DEFAULT_THRESHOLD_M
 
 TOLERANCE_M = 0.002
 # Rendered bars stand off their nominal surface by their ribs and profile chords (under a millimetre
@@ -34,7 +35,7 @@ NEAR_BAR_M = 0.010  # the band beside a bar where fattened points lie
 
 
 def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, bars: BarDistance,
-            ground_z: float | None, tolerance_m: float = TOLERANCE_M, label_threshold_m: float = 0.005) -> dict:
+            ground_z: float | None, tolerance_m: float = TOLERANCE_M, label_threshold_m: float = DEFAULT_THRESHOLD_M) -> dict:
     """Accuracy, completeness, F-score and the bar-edge measures of ``points`` against the ``visible``
     true surface, whose ``visible_bar`` (pipeline/sample.py visible_surface) is each visible point's
     bar id, 0 off the bars."""
@@ -59,7 +60,7 @@ def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, ba
 
 
 def bar_edges(to_bars: np.ndarray, error: np.ndarray, tolerance_m: float = TOLERANCE_M,
-              label_threshold_m: float = 0.005) -> dict:
+              label_threshold_m: float = DEFAULT_THRESHOLD_M) -> dict:
     """Fattening and the rebar class's median distance to its bar (see the module docstring), from each
     point's distance to the bars and to the nearest true surface; None where no point is that near."""
     near = to_bars <= NEAR_BAR_M
