@@ -111,7 +111,8 @@ def test_the_built_zip_installs_as_an_extension_and_its_operator_runs(tmp_path):
     site = user_dir / "extensions" / ".local" / "lib" / "python3.11" / "site-packages"
     assert all((site / name).is_dir() for name in ("scipy", "cv2", "tqdm", "pycolmap", "sklearn", "ifcopenshell",
                                                    "shapely", "joblib", "trimesh", "laspy", "lazrs",
-                                                   "pycocotools"))  # the wheels came (psutil is Windows-only)
+                                                   "pycocotools", "dask", "distributed", "dask_jobqueue", "fsspec",
+                                                   "asyncssh", "bokeh", "PIL", "pillow_heif", "psutil"))  # the wheels came
 
 
 def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):
