@@ -41,6 +41,16 @@ class Intrinsics:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
 
+def per_view(intrinsics: "Intrinsics | list[Intrinsics]", views: int) -> list[Intrinsics]:
+    """One camera model per view: a single model is every view's; a list must have one per view."""
+    if isinstance(intrinsics, Intrinsics):
+        return [intrinsics] * views
+    models = list(intrinsics)
+    if len(models) != views:
+        raise ValueError(f"{len(models)} camera models for {views} views; give one, or one per view")
+    return models
+
+
 def phone_intrinsics(width: int, height: int, equivalent_focal_mm: float = PHONE_EQUIVALENT_FOCAL_MM) -> Intrinsics:
     """A phone main camera: the 35 mm-equivalent focal length refers to the diagonal."""
     f = equivalent_focal_mm / FULL_FRAME_DIAGONAL_MM * math.hypot(width, height)

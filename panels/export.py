@@ -25,22 +25,25 @@ def estimate_line(scene) -> str:
     """The export's expected time from the measured per-view costs, for the scene's cameras at the
     resolution the export renders them (their own), or why they cannot be exported."""
     from ..common.errors import UserError
-    from ..pipeline.scene_export import MEASURED_AT_COMMIT, estimated_seconds
+    from ..pipeline.sample import check_camera_models
+    from ..pipeline.scene_export import MEASURED_AT_COMMIT, estimated_seconds_of_views
     from ..scene import read_back
 
     cameras = read_back.view_cameras(scene)
     if not cameras:
         return "No cameras: Sample Cameras (Capture) or add your own"
+    settings = scene.rebar_synth
     try:
-        model = read_back.one_camera_model(cameras, scene)
+        models = [read_back.camera_intrinsics(c, scene) for c in cameras]
+        check_camera_models(settings.export.mode, models, [c.name for c in cameras])
     except UserError as exc:
         return f"Error: {exc}"
-    settings = scene.rebar_synth
-    width, height = model.width, model.height
-    seconds = estimated_seconds(settings.export.mode, len(cameras), width, height, settings.capture.preset,
-                                settings.export.pose_source)
+    sizes = [(k.width, k.height) for k in models]
+    seconds = estimated_seconds_of_views(settings.export.mode, sizes, settings.capture.preset,
+                                         settings.export.pose_source)
     shown = f"{seconds / 60:.0f} min" if seconds >= 120 else f"{seconds:.1f} s" if seconds < 10 else f"{seconds:.0f} s"
-    return f"{len(cameras)} views at {width}x{height}: about {shown} on 2 cores (costs measured at {MEASURED_AT_COMMIT})"
+    at = " and ".join(f"{width}x{height}" for width, height in dict.fromkeys(sizes))
+    return f"{len(cameras)} views at {at}: about {shown} on 2 cores (costs measured at {MEASURED_AT_COMMIT})"
 
 
 class VIEW3D_PT_rebar_synth_export(RebarPanel, stage="export"):

@@ -131,23 +131,31 @@ def capture_settings(spec: dict, options: SampleOptions) -> cam.CaptureSettings:
     return cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance)).check()
 
 
-def prepare_spec(spec: dict, options: SampleOptions, intrinsics: cam.Intrinsics | None = None) -> dict:
+def prepare_spec(spec: dict, options: SampleOptions,
+                 intrinsics: cam.Intrinsics | list[cam.Intrinsics] | None = None) -> dict:
     """Record the capture in the spec, and let its GSD (nearest distance / focal) set the level of detail.
-    ``intrinsics``: cameras given by the caller (a Blender scene's), recorded as such."""
+    ``intrinsics``: cameras given by the caller (a Blender scene's, one model or one per view), recorded
+    as such: ``capture.intrinsics`` and ``resolution`` are their one model, or lists of each view's where
+    they differ."""
     settings = capture_settings(spec, options)
     given = intrinsics is not None
-    intrinsics = intrinsics or cam.phone_intrinsics(*options.resolution)
+    views = [intrinsics] if isinstance(intrinsics, cam.Intrinsics) else \
+        list(intrinsics or [cam.phone_intrinsics(*options.resolution)])
+    models = list(dict.fromkeys(views))
+    one = len(models) == 1
     spec = json.loads(json.dumps(spec))
     spec["capture"] = {"sampler": settings.sampler, "views": settings.views, "distance_m": list(settings.distance_m),
-                       "resolution": list(options.resolution), "preset": options.preset,
-                       "intrinsics": intrinsics.to_dict(), "mode": options.mode}
+                       "resolution": list(options.resolution) if one else [[k.width, k.height] for k in views],
+                       "preset": options.preset, "intrinsics": models[0].to_dict() if one else [k.to_dict() for k in views],
+                       "mode": options.mode}
     if given:
         spec["capture"]["cameras"] = "given"
-    spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / intrinsics.fx * 1000, 4)
+    finest = max(models, key=lambda k: k.fx)  # the level of detail the sharpest view resolves
+    spec["geometry"]["target_gsd_mm"] = options.gsd_mm or round(settings.distance_m[0] / finest.fx * 1000, 4)
     ribs = rib_tolerance(bar_models(spec), spec["geometry"]["level_of_detail"],
                          spec["geometry"]["target_gsd_mm"] / 1000)
     spec["capture"]["preset"] = render_presets.resolve(options.preset, ribs_modelled=ribs > 0)
-    _ground_texture_for_capture(spec, settings, intrinsics)
+    _ground_texture_for_capture(spec, settings, min(models, key=lambda k: k.fx))  # a grain the coarsest view sees
     _place_apriltag(spec, options)
     return spec
 
@@ -178,11 +186,33 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
                             "center_m": [round(v, 6) for v in centre], "yaw_deg": 0.0})
 
 
+def check_camera_models(mode: str, intrinsics: list[cam.Intrinsics], names: list[str] | None = None) -> None:
+    """Each view's camera model is allowed: its size as --resolution's, and one model for sfm-mvs, whose
+    photogrammetry calibrates one camera.  ``names``: the views' camera names, for the message."""
+    names = [f"'{name}'" for name in names] if names else [f"view {k}" for k in range(len(intrinsics))]
+    for name, model in zip(names, intrinsics):
+        if not (16 <= model.width <= 8192 and 16 <= model.height <= 8192):
+            raise UserError(f"{name} is {model.width}x{model.height}; allowed: 16 to 8192 pixels a side",
+                            field="cameras")
+    first_named = {}  # each camera model and the first view that has it
+    for name, model in zip(names, intrinsics):
+        first_named.setdefault(model, name)
+    if mode == "sfm-mvs" and len(first_named) > 1:
+        lenses = ", ".join(f"{name} fx {model.fx:g} px at {model.width}x{model.height}"
+                           for model, name in first_named.items())
+        raise UserError(f"sfm-mvs takes one camera model and the cameras have {len(first_named)} ({lenses}); "
+                        "allowed: mesh or depth, or the same lens and resolution on every camera", field="--mode")
+
+
 def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable[[str], None] | None = None,
-               cameras: tuple[cam.Intrinsics, list[np.ndarray]] | None = None) -> dict:
-    """Write one complete sample folder; returns its metrics.  ``cameras`` (intrinsics, camera-to-world
-    OpenCV poses): views chosen elsewhere (a Blender scene's, pipeline/scene_export.py) instead of the sampler's."""
+               cameras: tuple[cam.Intrinsics | list[cam.Intrinsics], list[np.ndarray]] | None = None) -> dict:
+    """Write one complete sample folder; returns its metrics.  ``cameras`` (intrinsics: one camera model,
+    or one per view; camera-to-world OpenCV poses): views chosen elsewhere (a Blender scene's,
+    pipeline/scene_export.py) instead of the sampler's, each rendered with its own lens and resolution."""
     options = options.check()
+    if cameras:
+        cameras = (cam.per_view(cameras[0], len(cameras[1])), [np.asarray(pose, dtype=float) for pose in cameras[1]])
+        check_camera_models(options.mode, cameras[0])
     spec = prepare_spec(spec, options, cameras[0] if cameras else None)
     stages = _Stages(progress)
     with staged_folder(out) as stage_dir:
@@ -192,12 +222,13 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
         bars = bar_models(spec)
         distance = stages.run("ground_truth", BarDistance, bars)
         if cameras:
-            intrinsics, poses = cameras[0], [np.asarray(pose, dtype=float) for pose in cameras[1]]
+            intrinsics, poses = cameras
         else:
-            intrinsics = cam.phone_intrinsics(*options.resolution)
-            views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, intrinsics,
+            phone = cam.phone_intrinsics(*options.resolution)
+            views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, phone,
                                capture_settings(spec, options))
             poses = [v["camera_to_world_opencv"] for v in views]
+            intrinsics = cam.per_view(phone, len(poses))
         names = [f"images/{k:04d}{'.jpg' if options.image_format == 'jpeg' else '.png'}" for k in range(len(poses))]
         camera_files.write_cameras_json(stage_dir / "cameras.json", intrinsics, poses, names)
         camera_files.write_colmap_text(stage_dir / "colmap", intrinsics, poses, names)
@@ -292,7 +323,7 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
         bpy.ops.wm.read_factory_settings(use_empty=True)
     build.build(spec, assets_dir=EXTENSION_DIR / "assets")
     scene = bpy.context.scene
-    device = render.configure(scene, intrinsics, render_presets.preset(spec["capture"]["preset"]), spec["seed"])
+    device = render.configure(scene, intrinsics[0], render_presets.preset(spec["capture"]["preset"]), spec["seed"])
     cameras = render.place_cameras(scene, intrinsics, poses)
     tick = (lambda what: (lambda k: progress(f"{what} {k}/{len(poses)}"))) if progress else (lambda what: None)
     images = []
@@ -316,7 +347,7 @@ def _write_masks(spec, data, stage_dir, names, intrinsics):
     def one_view(k):  # OpenCV's PNG writer and pycocotools' encoder release the GIL: views run side by side
         mask_name = f"masks/{Path(names[k]).stem}.png"
         cv2.imwrite(str(stage_dir / mask_name), data[k].instance.astype(np.uint16))
-        image = {"id": k + 1, "file_name": names[k], "width": intrinsics.width, "height": intrinsics.height,
+        image = {"id": k + 1, "file_name": names[k], "width": intrinsics[k].width, "height": intrinsics[k].height,
                  "mask": mask_name}
         return image, coco.annotations(data[k].instance, k + 1, role_of, 1)
 
@@ -360,7 +391,7 @@ def _depth_points(spec, options, bars, intrinsics, poses, rendered, truth, captu
 
     def one_view(k):  # cropped as the merged cloud will be, so nothing is merged only to be dropped
         view = rendered["data"][k]
-        got = view_points(view.depth, view.cos_incidence, intrinsics, poses[k], options.depth_model,
+        got = view_points(view.depth, view.cos_incidence, intrinsics[k], poses[k], options.depth_model,
                           stream(spec["seed"], "reconstruction", DEPTH_VIEW_STREAM, k))
         inside = np.all((got.points >= low) & (got.points <= high), axis=1)
         # Single precision, as points.ply stores them: half the bytes to merge, and labels baked on
@@ -393,8 +424,8 @@ def _colors_at(images, k, pixels, spec, instance):
 def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
     """SfM + MVS on the renders, in the true frame (see recon/photogrammetry.py); per-stage times join the sample's."""
     markers = [m for m in spec.get("markers", []) if m.get("type") == "apriltag"]
-    result = photogrammetry.reconstruct(
-        capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics, poses,
+    result = photogrammetry.reconstruct(  # every view has the first's camera model (check_camera_models)
+        capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics[0], poses,
         spec["capture"]["sampler"], options.photogrammetry, capture.stage_dir / ".photogrammetry",
         marker=markers[0] if markers else None, true_surface=truth.points,
         progress=capture.progress, seed=spec["seed"])
@@ -405,8 +436,8 @@ def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, tru
 RECONSTRUCTORS = {"mesh": _mesh_points, "depth": _depth_points, "sfm-mvs": _photogrammetry_points}
 
 
-def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intrinsics: cam.Intrinsics,
-                    camera_to_world: list[np.ndarray], box=None,
+def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray],
+                    intrinsics: cam.Intrinsics | list[cam.Intrinsics], camera_to_world: list[np.ndarray], box=None,
                     bars_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Exact points of what the cameras saw (the renderer's depth), thinned on a 1 mm grid, and the
     bar each lies on (its id, 0 where it is no bar).  ``box`` (low, high corners): only what lies inside, the region the sample keeps of every cloud
@@ -415,10 +446,10 @@ def visible_surface(depths: list[np.ndarray], instances: list[np.ndarray], intri
     reconstruction.  ``bars_only``: only what the cameras saw of the bars (a tenth of the pixels)."""
     rng = np.random.default_rng(0)  # the noiseless model draws nothing; view_points wants a generator
     points, bar_ids = [], []
-    for depth, instance, pose in zip(depths, instances, camera_to_world):
+    for depth, instance, model, pose in zip(depths, instances, cam.per_view(intrinsics, len(depths)), camera_to_world):
         if bars_only:
             depth = np.where(instance > 0, depth, 0.0)  # a depth of 0 is no surface to view_points
-        got = view_points(depth, np.ones_like(depth), intrinsics, pose, NOISELESS, rng)
+        got = view_points(depth, np.ones_like(depth), model, pose, NOISELESS, rng)
         seen, pixels = got.points, got.pixels
         if box is not None:
             inside = np.all((seen >= box[0]) & (seen <= box[1]), axis=1)

@@ -49,6 +49,12 @@ COST_S = {
 def estimated_seconds(mode: str, views: int, width: int, height: int, preset: str = "draft",
                       pose_source: str = "gt-align") -> float:
     """What a sample of this capture should take on 2 cores, from the measured per-view costs."""
+    return estimated_seconds_of_views(mode, [(width, height)] * views, preset, pose_source)
+
+
+def estimated_seconds_of_views(mode: str, sizes: list[tuple[int, int]], preset: str = "draft",
+                               pose_source: str = "gt-align") -> float:
+    """The same for views of their own sizes (width, height): each view costs by its pixels."""
     if mode == "mesh":
         key = ("mesh", None)
     elif mode == "depth":
@@ -56,29 +62,30 @@ def estimated_seconds(mode: str, views: int, width: int, height: int, preset: st
     else:
         key = ("sfm-mvs", "known" if pose_source == "known" else "gt-align")
     fixed, per_view = COST_S[key]
-    return fixed + per_view * views * width * height / MEASURED_PIXELS
+    return fixed + per_view * sum(width * height for width, height in sizes) / MEASURED_PIXELS
 
 
-def export(spec: dict, intrinsics: cam.Intrinsics, poses: list, out: Path, mode: str = "depth",
+def export(spec: dict, intrinsics: list[cam.Intrinsics], poses: list, out: Path, mode: str = "depth",
            pose_source: str = "gt-align", preset: str = "auto", progress=None) -> dict:
-    """The sample folder of ``spec`` seen by these cameras; returns its metrics."""
-    options = SampleOptions(mode=mode, views=len(poses), resolution=(intrinsics.width, intrinsics.height),
+    """The sample folder of ``spec`` seen by these cameras (``intrinsics``: each one's own); returns its metrics."""
+    options = SampleOptions(mode=mode, views=len(poses), resolution=(intrinsics[0].width, intrinsics[0].height),
                             preset=preset, gsd_mm=spec["geometry"]["target_gsd_mm"],
                             photogrammetry=PhotogrammetryOptions(pose_source=pose_source))
     return run_sample(spec, options, out, progress, cameras=(intrinsics, [np.asarray(p) for p in poses]))
 
 
-def job(spec: dict, intrinsics: cam.Intrinsics, poses: list, names: list[str]) -> dict:
-    return {"spec": spec, "intrinsics": intrinsics.to_dict(), "poses": [np.asarray(p).tolist() for p in poses],
-            "camera_names": names}
+def job(spec: dict, intrinsics: list[cam.Intrinsics], poses: list, names: list[str]) -> dict:
+    return {"spec": spec, "intrinsics": [k.to_dict() for k in intrinsics],
+            "poses": [np.asarray(p).tolist() for p in poses], "camera_names": names}
 
 
-def read_job(path: Path) -> tuple[dict, cam.Intrinsics, list]:
+def read_job(path: Path) -> tuple[dict, list[cam.Intrinsics], list]:
     document = json.loads(path.read_text(encoding="utf-8"))
-    return document["spec"], cam.Intrinsics(**document["intrinsics"]), [np.asarray(p) for p in document["poses"]]
+    return (document["spec"], [cam.Intrinsics(**k) for k in document["intrinsics"]],
+            [np.asarray(p) for p in document["poses"]])
 
 
-def from_blend(blend: Path | None) -> tuple[dict, cam.Intrinsics, list]:
+def from_blend(blend: Path | None) -> tuple[dict, list[cam.Intrinsics], list]:
     """The spec and cameras of a saved scene (``blend``), or of the scene Blender has open (None)."""
     from ..scene import interrupts  # the bpy side, only for this way in
 

@@ -265,12 +265,12 @@ def view_cameras(scene) -> list:
     return sorted((o for o in scene.objects if o.type == "CAMERA" and not o.hide_render), key=lambda o: o.name)
 
 
-def scene_cameras(scene) -> tuple[cam.Intrinsics, list[np.ndarray], list[str]]:
-    """The scene's cameras (by name): their one camera model, OpenCV camera-to-world poses, names."""
+def scene_cameras(scene) -> tuple[list[cam.Intrinsics], list[np.ndarray], list[str]]:
+    """The scene's cameras (by name): each one's own camera model, OpenCV camera-to-world poses, names."""
     cameras = view_cameras(scene)
     if not cameras:
         raise UserError("the scene has none; press Sample Cameras or add a camera", field="cameras")
-    return one_camera_model(cameras, scene), camera_poses(cameras), [c.name for c in cameras]
+    return [camera_intrinsics(c, scene) for c in cameras], camera_poses(cameras), [c.name for c in cameras]
 
 
 def one_camera_model(cameras: list, scene) -> cam.Intrinsics:

@@ -18,7 +18,7 @@ from typing import Callable
 import bpy
 import numpy as np
 
-from ..capture.cameras import Intrinsics, intrinsics_for_blender, to_blender
+from ..capture.cameras import Intrinsics, intrinsics_for_blender, per_view, to_blender
 from ..capture.render_presets import RenderPreset
 from ..nodes.builder import Tree
 
@@ -89,6 +89,7 @@ def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPres
 
 
 PLACED = "rebar_placed"  # a placed camera's pose and lens as placed: one that differs was changed by hand
+RESOLUTION = "rebar_resolution"  # a camera's own resolution, where not the scene's (scene/read_back.py reads it too)
 
 
 def _camera_state(obj) -> str:
@@ -106,22 +107,26 @@ def changed_cameras() -> list[bpy.types.Object]:
             if o.type != "CAMERA" or o.get(PLACED) != _camera_state(o)]
 
 
-def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics, poses: list[np.ndarray]) -> list[bpy.types.Object]:
-    """One camera object per view (replacing earlier ones), named View 0000, ..."""
+def place_cameras(scene: bpy.types.Scene, intrinsics: Intrinsics | list[Intrinsics],
+                  poses: list[np.ndarray]) -> list[bpy.types.Object]:
+    """One camera object per view (replacing earlier ones), named View 0000, ...  ``intrinsics``: one
+    camera model for all, or one per view; a view whose size is not the scene's renders at its own."""
     old = bpy.data.collections.get(CAMERAS_COLLECTION)
     if old is not None:
         bpy.data.batch_remove([*old.objects, *[o.data for o in old.objects], old])
     collection = bpy.data.collections.new(CAMERAS_COLLECTION)
     scene.collection.children.link(collection)
-    lens = intrinsics_for_blender(intrinsics)
+    scene_size = (scene.render.resolution_x, scene.render.resolution_y)
     cameras = []
-    for k, pose in enumerate(poses):
+    for k, (model, pose) in enumerate(zip(per_view(intrinsics, len(poses)), poses)):
         data = bpy.data.cameras.new(f"View {k:04d}")
-        for key, value in lens.items():
+        for key, value in intrinsics_for_blender(model).items():
             setattr(data, key, value)
         data.clip_start, data.clip_end = 0.01, 100.0
         obj = bpy.data.objects.new(f"View {k:04d}", data)
         obj.matrix_world = to_blender(pose).T.tolist()  # mathutils takes rows
+        if (model.width, model.height) != scene_size:
+            obj[RESOLUTION] = [model.width, model.height]
         collection.objects.link(obj)
         obj[PLACED] = _camera_state(obj)
         cameras.append(obj)
@@ -197,15 +202,21 @@ def render_views(scene, cameras, folder: Path, image_format: str = "png",
 
 
 def _render_each(scene, cameras, folder: Path, suffix: str, progress, start: int = 0) -> list[Path]:
+    """Each camera at its own resolution (``rebar_resolution``), or the scene's."""
+    scene_size = (scene.render.resolution_x, scene.render.resolution_y)
     paths = []
-    for k, camera in enumerate(cameras):
-        scene.camera = camera
-        path = folder / f"{start + k:04d}{suffix}"
-        scene.render.filepath = str(path)
-        bpy.ops.render.render(write_still=True)
-        paths.append(path)
-        if progress:
-            progress(k + 1)
+    try:
+        for k, camera in enumerate(cameras):
+            scene.camera = camera
+            scene.render.resolution_x, scene.render.resolution_y = (int(v) for v in camera.get(RESOLUTION, scene_size))
+            path = folder / f"{start + k:04d}{suffix}"
+            scene.render.filepath = str(path)
+            bpy.ops.render.render(write_still=True)
+            paths.append(path)
+            if progress:
+                progress(k + 1)
+    finally:
+        scene.render.resolution_x, scene.render.resolution_y = scene_size
     return paths
 
 

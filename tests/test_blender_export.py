@@ -5,6 +5,7 @@ events), the labelled cloud in the viewport; and the same export from a script o
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -191,17 +192,90 @@ def test_export_of_the_scene_blender_has_open_is_what_the_script_form_runs(ui, t
     assert set(np.unique(ply.read(tmp_path / "sample" / "points.ply")["instance"])) - {0} == ids
 
 
-def test_cameras_with_different_lenses_are_refused_in_one_line(ui):
-    bpy = ui
-    from rebar_synth.common.errors import UserError
-    from rebar_synth.scene import read_back
-
+def mixed_cameras(bpy):
+    """The hand-edited scene's two cameras made different: View 0001 a 40 mm lens at its own 160x120."""
     hand_edited_scene(bpy, views=2)
-    bpy.data.objects["View 0001"].data.lens = 50.0
-    with pytest.raises(UserError, match=r"^cameras: 'View 0001' has fx 88\.8889 px at 64x48 and 'View 0000' fx "
-                                        r"[\d.]+ px at 64x48; a sample has one camera model"):
-        read_back.scene_cameras(bpy.context.scene)
-    bpy.data.objects["View 0001"].data.lens = bpy.data.objects["View 0000"].data.lens
-    bpy.data.objects["View 0001"]["rebar_resolution"] = [128, 96]  # its own resolution
-    with pytest.raises(UserError, match="'View 0001' has fx [\\d.]+ px at 128x96"):
-        read_back.scene_cameras(bpy.context.scene)
+    bpy.data.objects["View 0001"].data.lens = 40.0
+    bpy.data.objects["View 0001"]["rebar_resolution"] = [160, 120]
+    return [bpy.data.objects["View 0000"], bpy.data.objects["View 0001"]]
+
+
+def fx_of(camera, width):
+    """The focal length in pixels of a Blender camera (horizontal sensor fit) rendered ``width`` wide."""
+    assert camera.data.sensor_fit in ("AUTO", "HORIZONTAL")
+    return camera.data.lens / camera.data.sensor_width * width
+
+
+def test_export_in_depth_mode_renders_each_camera_with_its_own_lens_and_resolution(ui, tmp_path):
+    bpy = ui
+    import cv2
+    from pycocotools.coco import COCO
+
+    from rebar_synth.capture import camera_files, cameras as cam
+    from rebar_synth.formats import ply
+
+    cameras = mixed_cameras(bpy)
+    sizes = [(64, 48), (160, 120)]
+    settings = bpy.context.scene.rebar_synth.export
+    settings.mode, settings.out_dir = "depth", str(tmp_path / "sample")
+    run_to_the_end(bpy, start_modal(bpy, "rebar_synth.export_labelled_sample"))
+    sample = tmp_path / "sample"
+
+    models, poses, _ = camera_files.read_views(sample / "cameras.json")
+    assert "intrinsics" not in json.loads((sample / "cameras.json").read_text())  # no one model for all frames
+    for model, camera, (width, height) in zip(models, cameras, sizes):
+        assert (model.width, model.height) == (width, height)
+        assert model.fx == pytest.approx(fx_of(camera, width)) and model.fy == model.fx
+        assert (model.cx, model.cy) == (width / 2, height / 2)
+    assert models[1].fx == pytest.approx(40.0 / 36.0 * 160)
+    colmap_cameras = (sample / "colmap" / "cameras.txt").read_text().splitlines()[1:]
+    assert [line.split()[2:4] for line in colmap_cameras] == [["64", "48"], ["160", "120"]]
+
+    api = COCO(str(sample / "coco.json"))
+    for k, (width, height) in enumerate(sizes):
+        image = api.imgs[k + 1]
+        assert (image["width"], image["height"]) == (width, height)
+        mask = cv2.imread(str(sample / image["mask"]), cv2.IMREAD_UNCHANGED)
+        assert mask.shape == (height, width)
+        for ann in api.imgToAnns[k + 1]:
+            assert api.annToMask(ann).shape == (height, width)
+
+    # The labelled points land on their own bar in the view that saw them, through that view's own lens.
+    points = ply.read(sample / "points.ply")
+    on_bars = points[points["instance"] > 0]
+    xyz = np.column_stack([on_bars["x"], on_bars["y"], on_bars["z"]]).astype(float)
+
+    def agreement(k, model):  # the share of points inside the view whose bar is in the mask within a pixel
+        mask = cv2.imread(str(sample / api.imgs[k + 1]["mask"]), cv2.IMREAD_UNCHANGED)
+        pixels, depth = cam.project(xyz, poses[k], model)
+        inside = (depth > 0) & np.all((pixels >= 0) & (pixels < [model.width, model.height]), axis=1)
+        u, v = pixels[inside].astype(int).T
+        near = [mask[np.clip(v + dv, 0, model.height - 1), np.clip(u + du, 0, model.width - 1)]
+                for dv in (-1, 0, 1) for du in (-1, 0, 1)]
+        return (np.array(near) == on_bars["instance"][inside]).any(axis=0).mean()
+
+    def lens_of(k, other):  # view k's size with the other view's lens
+        fx = models[other].fx * models[k].width / models[other].width
+        return cam.Intrinsics(models[k].width, models[k].height, fx, fx, models[k].cx, models[k].cy)
+
+    own = [agreement(k, models[k]) for k in range(2)]
+    swapped = [agreement(k, lens_of(k, 1 - k)) for k in range(2)]
+    assert min(own) > 0.85 and max(swapped) < 0.4, (own, swapped)  # measured: 0.89, 1.00; the other's lens 0.29, 0.24
+    assert set(np.unique(points["instance"])) - {0} <= spec_ids(bpy)
+
+
+def test_sfm_mvs_refuses_cameras_that_differ_in_one_line(ui, tmp_path):
+    bpy = ui
+    from rebar_synth.panels.export import estimate_line
+
+    mixed_cameras(bpy)
+    settings = bpy.context.scene.rebar_synth.export
+    settings.mode, settings.out_dir = "sfm-mvs", str(tmp_path / "sample")
+    refusal = (r"--mode: sfm-mvs takes one camera model and the cameras have 2 \('View 0000' fx [\d.]+ px at 64x48, "
+               r"'View 0001' fx 177\.778 px at 160x120\); allowed: mesh or depth")
+    with pytest.raises(RuntimeError, match=refusal):
+        bpy.ops.rebar_synth.export_labelled_sample()
+    assert not (tmp_path / "sample").exists()
+    assert re.match("Error: " + refusal, estimate_line(bpy.context.scene))
+    settings.mode = "depth"
+    assert estimate_line(bpy.context.scene).startswith("2 views at 64x48 and 160x120: about ")
