@@ -68,6 +68,8 @@ PARAMS: dict[str, dict[str, Param]] = {
         "main_count": Param(int, 4, 40, help="main bars (circular)"),
         "tie_designation": Param(str, choices=rebar_tables.DESIGNATIONS),
         "tie_spacing_m": Param(float, 0.05, 1.0),
+        "hook_angle_deg": Param(int, 90, 180, choices=rebar_tables.HOOK_ANGLES_DEG,
+                                help="bend of the rectangular ties' hooks: 90, 135 (seismic) or 180 degrees"),
         "lap_splices": Param(bool, help="starter bars lapped beside the main bars at the base"),
         "lap_length_m": Param(float, 0.1, 5.0),
         "rib_type": Param(str, choices=RIB_TYPES),
@@ -96,6 +98,8 @@ PARAMS: dict[str, dict[str, Param]] = {
         "bars_up": Param(int, 2, 12, help="longitudinal bars up each side, corners included"),
         "stirrup_designation": Param(str, choices=rebar_tables.DESIGNATIONS),
         "stirrup_spacing_m": Param(float, 0.05, 1.0),
+        "hook_angle_deg": Param(int, 90, 180, choices=rebar_tables.HOOK_ANGLES_DEG,
+                                help="bend of the stirrups' hooks: 90, 135 (seismic) or 180 degrees"),
         "rib_type": Param(str, choices=RIB_TYPES),
     },
 }
@@ -118,7 +122,7 @@ def _draw_column(rng) -> dict:
     return {
         "shape": "rectangular", "width_m": size, "depth_m": size, "height_m": 1.5, "cover_m": 0.04,
         "main_designation": str(rng.choice(_designations("D25", "D29"))), "bars_per_side": 3,
-        "main_count": 8, "tie_designation": "D13", "tie_spacing_m": 0.15,
+        "main_count": 8, "tie_designation": "D13", "tie_spacing_m": 0.15, "hook_angle_deg": 135,
         "lap_splices": True, "lap_length_m": None, "rib_type": "transverse",
     }
 
@@ -139,7 +143,8 @@ def _draw_beam(rng) -> dict:
         "length_m": 2.0, "width_m": 0.3, "depth_m": 0.5, "cover_m": 0.04,
         "main_designation": str(rng.choice(_designations("D19", "D22", "D25"))),
         "bars_across": 3, "bars_up": 2, "stirrup_designation": "D10",
-        "stirrup_spacing_m": round(float(rng.uniform(0.1, 0.2)), 3), "rib_type": "transverse",
+        "stirrup_spacing_m": round(float(rng.uniform(0.1, 0.2)), 3), "hook_angle_deg": 135,
+        "rib_type": "transverse",
     }
 
 
@@ -164,10 +169,10 @@ def _checked(p: Param, value, field: str):
         if not isinstance(value, bool):
             raise UserError(f"{value!r} is not allowed; allowed: true or false", field=field)
         return value
-    if p.kind is str:
-        if value not in p.choices:
-            raise UserError(f"{value!r} is not allowed; allowed: {', '.join(p.choices)}", field=field)
-        return value
+    if p.kind is str or p.choices:
+        if isinstance(value, bool) or value not in p.choices:
+            raise UserError(f"{value!r} is not allowed; allowed: {', '.join(map(str, p.choices))}", field=field)
+        return p.kind(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or (p.kind is int and not float(value).is_integer()):
         raise UserError(f"{value!r} is not {'an integer' if p.kind is int else 'a number'}; "
                         f"allowed: {p.low:g} to {p.high:g}", field=field)
@@ -323,12 +328,15 @@ def _chairs(nx: int, sx: float, length_x: float, z_top: float, chair_d: float, r
 
 # ---------------------------------------------------------------- cages (column, beam)
 
-def _rect_tie(a: float, b: float, z: float, designation: str, role: str, rib_type: str) -> tuple[dict, np.ndarray]:
-    """A closed rectangular tie of half sizes a, b with 135-degree hooks at the first corner.
+def _rect_tie(a: float, b: float, z: float, designation: str, role: str, rib_type: str,
+              hook_angle_deg: int = 135) -> tuple[dict, np.ndarray]:
+    """A closed rectangular tie of half sizes a, b with hooks of ``hook_angle_deg`` at the first corner.
 
     All four corners bend around circles of centreline radius R; the hooks
-    wrap the first corner's circle and run diagonally into the core.  The tie
-    rises one bar diameter per loop so its overlapping ends lie on each other.
+    wrap the first corner's circle: a 135-degree hook runs diagonally into the
+    core, a 90-degree one along the other leg's side, a 180-degree one back
+    beside its own side (two 90-degree bends: one vertex cannot turn 180).  The
+    tie rises one bar diameter per loop so its overlapping ends lie on each other.
     Returns the tie and the centres of its corner circles.
     """
     tie_d = _diameter_m(designation)
@@ -338,16 +346,24 @@ def _rect_tie(a: float, b: float, z: float, designation: str, role: str, rib_typ
     centres = corners + big_r * np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]])
     o, p = np.array([1.0, 0.0]), np.array([0.0, 1.0])
     u = unit(o + p)
-    reach = big_r / math.cos(math.radians(67.5))
-    tangent = big_r * math.tan(math.radians(67.5))
-    hook = tangent + rebar_tables.seismic_hook_extension_m(tie_d)
-    v_start = centres[0] - reach * unit(o + u)
-    v_end = centres[0] - reach * unit(u + p)
-    plan = np.array([v_start + u * hook, v_start, corners[1], corners[2], corners[3], v_end, v_end + u * hook])
+    # The directions the bar runs in through each hook: the start hook ends on the first side (+x), the
+    # end hook leaves the last side (-y).
+    start_dirs, end_dirs = {90: ([-p, o], [-p, o]), 135: ([-u, o], [-p, u]),
+                            180: ([-o, -p, o], [-p, o, p])}[hook_angle_deg]
+    turn = math.radians(hook_angle_deg / (len(start_dirs) - 1) / 2)  # half of each vertex's turn
+    reach, tangent = big_r / math.cos(turn), big_r * math.tan(turn)
+    hook = tangent + rebar_tables.hook_extension_m(tie_d, hook_angle_deg)
+
+    def vertices(dirs):  # where the straight runs meet around the first corner's circle
+        return [centres[0] - reach * unit(after - before) for before, after in zip(dirs, dirs[1:])]
+
+    start, end = vertices(start_dirs), vertices(end_dirs)
+    plan = np.array([start[0] - start_dirs[0] * hook, *start, corners[1], corners[2], corners[3], *end,
+                     end[-1] + end_dirs[-1] * hook])
     along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan, axis=0), axis=1))])
     loop = 4 * (a + b)
     rise = tie_d + 0.002
-    zs = z + rise * (along - along[1]) / loop
+    zs = z + rise * (along - along[len(start)]) / loop
     pts = np.column_stack([plan, zs])
     return _bar(role, designation, pts, inside, rib_type), centres
 
@@ -365,7 +381,8 @@ def _cage(params: dict, rng, *, main_d_name: str, tie_d_name: str, tie_role: str
     n_ties = int(math.floor((length - 0.1) / tie_spacing)) + 1
     bars, centres = [], None
     for k in range(n_ties):
-        tie, centres = _rect_tie(a, b, 0.05 + k * tie_spacing, tie_d_name, tie_role, params["rib_type"])
+        tie, centres = _rect_tie(a, b, 0.05 + k * tie_spacing, tie_d_name, tie_role, params["rib_type"],
+                                 params["hook_angle_deg"])
         bars.append(tie)
     diag = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) / math.sqrt(2)
     corner_mains = centres + (inside - main_d / 2 - GAP_M) * diag

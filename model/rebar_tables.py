@@ -80,3 +80,18 @@ def min_inside_bend_radius_m(diameter_m: float, role: str) -> float:
 def seismic_hook_extension_m(diameter_m: float) -> float:
     """ACI 318 135-degree tie hook: max(6 d_b, 75 mm) past the bend."""
     return max(6.0 * diameter_m, 0.075)
+
+
+HOOK_ANGLES_DEG = (90, 135, 180)
+
+
+def hook_extension_m(diameter_m: float, angle_deg: int) -> float:
+    """ACI 318 straight extension past the bend of a hook: 90 degrees 12 d_b, 135 (seismic) max(6 d_b, 75 mm),
+    180 max(4 d_b, 65 mm)."""
+    if angle_deg == 90:
+        return 12.0 * diameter_m
+    if angle_deg == 135:
+        return seismic_hook_extension_m(diameter_m)
+    if angle_deg == 180:
+        return max(4.0 * diameter_m, 0.065)
+    raise ValueError(f"{angle_deg!r} degrees is no hook; allowed: {', '.join(map(str, HOOK_ANGLES_DEG))}")

@@ -60,6 +60,10 @@ class RebarSynthGenerator(bpy.types.PropertyGroup):
     main_count: IntProperty(name="Main Bars", min=4, max=40, default=8, update=_rebuild)
     tie_designation: _designation("Ties", "D13")
     tie_spacing_m: _length("Tie Spacing", 0.05, 1.0, 0.15)
+    hook_angle_deg: EnumProperty(name="Hook Angle", default="135", update=_rebuild,
+                                 items=[(str(a), f"{a}°", f"{a}-degree hooks" + (" (seismic)" if a == 135 else ""))
+                                        for a in rebar_tables.HOOK_ANGLES_DEG],
+                                 description="Bend of the hooks of the rectangular ties and the stirrups")
     lap_splices: BoolProperty(name="Lap Splices", default=True, update=_rebuild)
     bars_across: IntProperty(name="Bars Across", min=2, max=12, default=3, update=_rebuild)
     bars_up: IntProperty(name="Bars Up", min=2, max=12, default=2, update=_rebuild)

@@ -35,9 +35,9 @@ PARAMS_OF = {
     "slab": ("bars_x", "bars_y", "spacing_x_m", "spacing_y_m", "designation_x", "designation_y", "cover_m",
              "chairs", "bow_m"),
     "column": ("shape", "width_m", "depth_m", "height_m", "cover_m", "main_designation", "bars_per_side",
-               "main_count", "tie_designation", "tie_spacing_m", "lap_splices"),
+               "main_count", "tie_designation", "tie_spacing_m", "hook_angle_deg", "lap_splices"),
     "beam": ("length_m", "width_m", "depth_m", "cover_m", "main_designation", "bars_across", "bars_up",
-             "stirrup_designation", "stirrup_spacing_m"),
+             "stirrup_designation", "stirrup_spacing_m", "hook_angle_deg"),
     "wall": ("length_m", "height_m", "thickness_m", "cover_m", "vertical_designation", "horizontal_designation",
              "vertical_spacing_m", "horizontal_spacing_m", "bow_m"),
 }
@@ -48,7 +48,8 @@ KIND_DEFAULTS = {
     "beam": {"cover_m": 0.04, "width_m": 0.3, "depth_m": 0.5, "length_m": 2.0, "main_designation": "D22"},
     "wall": {"cover_m": 0.03, "length_m": 1.2, "height_m": 1.2},
 }
-SHOWN_FOR_SHAPE = {"rectangular": {"main_count"}, "circular": {"depth_m", "bars_per_side"}}  # hidden, unused
+SHOWN_FOR_SHAPE = {"rectangular": {"main_count"},  # hidden, unused: a circular hoop ends in a lap, no hook
+                   "circular": {"depth_m", "bars_per_side", "hook_angle_deg"}}
 
 
 def shown_params(props) -> tuple[str, ...]:
@@ -151,7 +152,7 @@ def ensure_environment(scene, around: bpy.types.Object) -> None:
     scene[LOOK] = json.dumps(chosen)
     collection = _collection(scene, ENVIRONMENT)
     lighting.apply(chosen["lighting"], scene, collection, ASSETS_DIR)
-    models = bar_models(layouts.make_spec(around.rebar_generator.kind, 0, _overrides(around.rebar_generator)))
+    models = bar_models(layouts.make_spec(around.rebar_generator.kind, 0, layout_params(around.rebar_generator)))
     ground = make_ground(chosen["ground"], models, collection)
     if ground is not None:
         ground.location.x += around.location.x
@@ -165,8 +166,11 @@ def drop_environment() -> None:
         bpy.data.batch_remove([*collection.objects, *[o.data for o in collection.objects if o.data], collection])
 
 
-def _overrides(props) -> dict:
-    return {name: getattr(props, name) for name in PARAMS_OF[props.kind]}
+def layout_params(props) -> dict:
+    """The layout rule's parameters from the properties, each of the rule's type (the hook angle is a
+    choice of three in the panel, an integer to the rule)."""
+    params = layouts.PARAMS[props.kind]
+    return {name: params[name].kind(getattr(props, name)) for name in PARAMS_OF[props.kind]}
 
 
 def rebuild(obj) -> str:
@@ -176,7 +180,7 @@ def rebuild(obj) -> str:
     props = obj.rebar_generator
     try:
         _claim_uid(obj)
-        spec = layouts.make_spec(props.kind, props.seed, _overrides(props))
+        spec = layouts.make_spec(props.kind, props.seed, layout_params(props))
     except UserError as exc:
         props.status = f"Error: {exc} (the bars on screen are the last good ones)"
         return props.status

@@ -78,8 +78,10 @@ def test_a_parameter_change_rebuilds_exactly_that_generator(ui):
 
 
 @pytest.mark.parametrize("kind, params", [("slab", {"bars_x": 3, "bars_y": 3}), ("column", {"height_m": 0.5}),
+                                          ("column", {"height_m": 0.3, "hook_angle_deg": "180"}),
                                           ("column", {"shape": "circular", "height_m": 0.5, "main_count": 6}),
-                                          ("beam", {"length_m": 0.6}), ("wall", {"length_m": 0.5, "height_m": 0.5})])
+                                          ("beam", {"length_m": 0.6}), ("beam", {"length_m": 0.6, "hook_angle_deg": "90"}),
+                                          ("wall", {"length_m": 0.5, "height_m": 0.5})])
 def test_generator_spec_build_spec_is_the_identity(ui, kind, params):
     bpy = ui
     from rebar_synth.operators.generate import ASSETS_DIR
@@ -87,7 +89,7 @@ def test_generator_spec_build_spec_is_the_identity(ui, kind, params):
 
     location = np.array([0.3, -0.2, 0.0])
     gen = add(bpy, kind, tuple(location), seed=2, **params)
-    rule = layouts.make_spec(kind, 2, {name: getattr(gen.rebar_generator, name) for name in generators.PARAMS_OF[kind]})
+    rule = layouts.make_spec(kind, 2, generators.layout_params(gen.rebar_generator))
     first = read(bpy)
     # generator -> spec: the layout rule's bars, where the generator stands, to 0.01 mm
     assert len(first["bars"]) == len(rule["bars"])
@@ -103,6 +105,43 @@ def test_generator_spec_build_spec_is_the_identity(ui, kind, params):
     assert second["seed"] == first["seed"]
     for key in ("lighting", "ground", "appearance", "geometry"):
         assert_close(second[key], first[key])
+
+
+def hook_angles_deg(centreline, axis) -> tuple[float, float]:
+    """The bend of a tie's two hooks in the tie's plane (it rises a little per loop along the member):
+    between each hook's leg and the side it hooks around, past the hook's bend vertices (one, or two for a
+    180-degree hook)."""
+    axis = np.asarray(axis, dtype=float)  # the member's: a column's z, a beam's x
+    steps = np.diff(np.array(centreline), axis=0)
+    plan = steps - np.outer(steps @ axis, axis)
+    plan /= np.linalg.norm(plan, axis=1)[:, None]
+    per_hook = (len(centreline) - 5) // 2  # the points: two hook ends, the hooks' vertices, three corners
+    first_side, last_side = plan[per_hook], plan[-1 - per_hook]
+    return (float(np.degrees(np.arccos(np.clip(plan[0] @ first_side, -1, 1)))),
+            float(np.degrees(np.arccos(np.clip(plan[-1] @ last_side, -1, 1)))))
+
+
+@pytest.mark.parametrize("kind, role, axis", [("column", "tie", (0, 0, 1)), ("beam", "stirrup", (1, 0, 0))])
+def test_the_hook_angle_rebuilds_the_cage_live_and_the_spec_read_back_has_it(ui, kind, role, axis):
+    bpy = ui
+    from rebar_synth.common.errors import UserError
+    from rebar_synth.scene import generators
+
+    gen = add(bpy, kind, **({"height_m": 0.3} if kind == "column" else {"length_m": 0.5}))
+    assert gen.rebar_generator.hook_angle_deg == "135"  # the default: the seismic hook every spec had
+    before = {o.name for o in generators.bars_of(gen)}
+    for angle in (90, 180, 135):
+        gen.rebar_generator.hook_angle_deg = str(angle)  # the panel's choice: the update callback rebuilds
+        ties = [b for b in read(bpy)["bars"] if b["role"] == role]
+        assert ties and gen.rebar_generator.status.endswith("bars rebuilt")
+        for tie in ties:
+            # measured: within 1.3e-6 degrees (the read-back centrelines are rounded to 1 nm)
+            assert hook_angles_deg(tie["centerline_m"], axis) == pytest.approx((angle, angle), abs=1e-4)
+        rule = layouts.make_spec(kind, 0, generators.layout_params(gen.rebar_generator))
+        assert rule["layout"]["params"]["hook_angle_deg"] == angle
+    assert {o.name for o in generators.bars_of(gen)} == before  # the same slots, rebuilt
+    with pytest.raises(UserError, match=r"^layout\.params\.hook_angle_deg: 120 is not allowed; allowed: 90, 135, 180$"):
+        layouts.make_spec(kind, 0, {"hook_angle_deg": 120})
 
 
 def assert_close(got: dict, expected: dict) -> None:

@@ -74,6 +74,25 @@ def test_column_ties_close_with_135_degree_hooks_and_mains_are_lapped():
     assert all(s.points[-1, 2] == pytest.approx(params["lap_length_m"]) for s in splices)
 
 
+@pytest.mark.parametrize("layout, role", [("column", "tie"), ("beam", "stirrup")])
+@pytest.mark.parametrize("angle, extension_diameters, at_least_mm", [(90, 12, 0), (135, 6, 75), (180, 4, 65)])
+def test_tie_hooks_bend_to_the_chosen_angle_and_run_on_by_the_standards_extension(layout, role, angle,
+                                                                               extension_diameters, at_least_mm):
+    spec = layouts.make_spec(layout, 0, {"hook_angle_deg": angle})
+    assert spec_mod.problems(spec) == [] and spec["layout"]["params"]["hook_angle_deg"] == angle
+    tie = next(b for b in spec_mod.bar_models(spec) if b.role == role)
+    bends = fillets(tie.points, tie.centreline_bend_radii)
+    per_hook = (len(bends) - 3) // 2  # the loop's three corners sit between the hooks' bends
+    assert per_hook == (2 if angle == 180 else 1)
+    turns = [math.degrees(f.turn) for f in bends]
+    assert sum(turns[:per_hook]) == pytest.approx(angle, abs=0.05) and \
+        sum(turns[-per_hook:]) == pytest.approx(angle, abs=0.05)  # the tie rises slightly per loop
+    extension = max(extension_diameters * 2 * tie.radius, at_least_mm / 1000)
+    for leg, bend in ((tie.points[1] - tie.points[0], bends[0]), (tie.points[-1] - tie.points[-2], bends[-1])):
+        # measured: 0.006 to 0.029 mm long, the leg's share of the loop's rise
+        assert np.linalg.norm(leg) - bend.tangent_length == pytest.approx(extension, abs=4e-5)
+
+
 def test_circular_column_wall_and_beam():
     circular = spec_mod.bar_models(layouts.make_spec("column", 1, {"shape": "circular", "main_count": 10}))
     assert sum(b.role == "main" for b in circular) == 10
@@ -95,6 +114,8 @@ def test_circular_column_wall_and_beam():
     ("slab", {"spacing_x_m": 0.04, "designation_x": "D32", "jitter_m": 0.01, "chairs": False}, "interpenetrate"),
     ("column", {"width_m": 0.16, "main_designation": "D32"}, "layout.params.width_m"),
     ("column", {"bars_per_side": 1.5}, "layout.params.bars_per_side"),
+    ("column", {"hook_angle_deg": 120}, "layout.params.hook_angle_deg: 120 is not allowed; allowed: 90, 135, 180"),
+    ("beam", {"hook_angle_deg": "90"}, "layout.params.hook_angle_deg"),
 ])
 def test_bad_layout_parameters_name_the_parameter(layout, params, field):
     with pytest.raises(UserError, match=field.replace(".", r"\.").replace("[", r"\[")):
