@@ -27,7 +27,9 @@ def installed_extension():
         import bl_ext
     except ImportError:
         return None
-    for repo in pkgutil.iter_modules(bl_ext.__path__):
+    # Blender's extension repositories are the subpackages of bl_ext; the bpy module's bl_ext, before any
+    # repository is set up, is a plain module without them.
+    for repo in pkgutil.iter_modules(getattr(bl_ext, "__path__", ())):
         try:
             return importlib.import_module(f"bl_ext.{repo.name}.rebar_synth")
         except ImportError:

@@ -173,23 +173,46 @@ def test_a_saved_hand_edited_scene_exports_from_the_script(ui, tmp_path):
     assert missing.returncode == 2 and missing.stderr.strip() == f"error: --blend: no such file '{tmp_path / 'none.blend'}'"
 
 
-def test_export_of_the_scene_blender_has_open_is_what_the_script_form_runs(ui, tmp_path):
-    """``blender --background scene.blend --python scripts/blender_entry.py -- export --out DIR`` calls
-    scene_export.main with the scene open; here the bpy module has it open."""
+# What `blender --background scene.blend --python scripts/blender_entry.py -- export --out DIR` does, with the
+# bpy module in place of the Blender binary (none is on the test machine): open the file, then run the script
+# as Blender runs it, with Blender's own argv (everything after "--" is the script's).
+AS_BLENDER_RUNS_IT = """
+import runpy, sys
+import bpy
+blend, script, out = sys.argv[1:4]
+bpy.ops.wm.open_mainfile(filepath=blend)
+sys.argv = ["blender", "--background", blend, "--python", script, "--", "export", "--out", out]
+runpy.run_path(script, run_name="__main__")
+"""
+
+
+def test_blender_background_with_the_entry_script_exports_the_saved_hand_edited_scene(ui, tmp_path):
     bpy = ui
-    import signal
-
     from rebar_synth.formats import ply
-    from rebar_synth.pipeline import scene_export
 
-    hand_edited_scene(bpy)
-    ids = spec_ids(bpy)
-    previous = signal.getsignal(signal.SIGTERM)
-    try:
-        assert scene_export.main(["--out", str(tmp_path / "sample"), "--mode", "mesh"]) == 0
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    assert set(np.unique(ply.read(tmp_path / "sample" / "points.ply")["instance"])) - {0} == ids
+    _, _, copy = hand_edited_scene(bpy)
+    ids, copy_id = spec_ids(bpy), copy["rebar_id"]
+    lowered = next(b for b in json.loads(json.dumps(read_spec(bpy)))["bars"] if b["id"] == 1001)
+    blend = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    out = tmp_path / "sample"
+    result = subprocess.run([sys.executable, "-c", AS_BLENDER_RUNS_IT, str(blend),
+                             str(REPO / "scripts" / "blender_entry.py"), str(out)],
+                            capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    written = json.loads((out / "spec.json").read_text())
+    assert {bar["id"] for bar in written["bars"]} == ids and 1004 not in ids and copy_id in ids
+    assert next(b for b in written["bars"] if b["id"] == 1001)["centerline_m"] == lowered["centerline_m"]
+    assert written["capture"]["mode"] == "depth"  # the default mode of `export`
+    labelled = set(np.unique(ply.read(out / "points.ply")["instance"]).tolist()) - {0}
+    assert labelled and labelled <= ids and {1001, copy_id} <= labelled  # the edited bars, as seen
+    assert result.stdout.strip().endswith(f"{len(labelled)} bars")
+
+
+def read_spec(bpy):
+    from rebar_synth.scene import read_back
+
+    return read_back.scene_spec(bpy.context.scene)
 
 
 def mixed_cameras(bpy):
