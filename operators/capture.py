@@ -86,11 +86,11 @@ def images_folder(settings) -> Path:
 
 
 def write_cameras(scene, folder: Path, cameras: list) -> None:
-    """cameras.json with the cameras' own lens (changed by hand or not) and poses."""
+    """cameras.json with each camera's own lens and resolution (changed by hand or not) and poses."""
     from ..scene import read_back  # scipy (collisions): imported on use, not at register time
 
     names = [f"images/{k:04d}.png" for k in range(len(cameras))]
-    camera_files.write_cameras_json(folder / "cameras.json", read_back.one_camera_model(cameras, scene),
+    camera_files.write_cameras_json(folder / "cameras.json", [read_back.camera_intrinsics(c, scene) for c in cameras],
                                     read_back.camera_poses(cameras), names)
 
 
@@ -106,7 +106,8 @@ class REBAR_OT_render_views(ModalOrWait, bpy.types.Operator):
         settings = context.scene.rebar_synth.capture
         try:
             self.cameras, self.folder = placed_cameras(), images_folder(settings)
-            read_back.one_camera_model(self.cameras, context.scene)  # cameras.json has one: refused before rendering
+            for camera in self.cameras:  # a camera cameras.json cannot describe: refused before rendering
+                read_back.camera_intrinsics(camera, context.scene)
         except UserError as exc:
             return report_error(self, settings, str(exc))
         self.rendered = 0

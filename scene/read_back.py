@@ -28,6 +28,7 @@ from ..model import spec as spec_mod
 from ..nodes.bar import RIB_TYPE_INDEX
 from ..nodes.materials import GROUNDS
 from . import bar_state, generators, lighting
+from .render import RESOLUTION
 
 RIB_TYPES_BY_INDEX = {index: name for name, index in RIB_TYPE_INDEX.items()}
 BAR_APPEARANCE = ("base_color", "metallic", "roughness", "rust", "stain", "texture_offset")
@@ -242,8 +243,8 @@ def camera_intrinsics(obj, scene) -> cam.Intrinsics:
     data = obj.data
     if data.type != "PERSP":
         raise UserError(f"'{obj.name}' is a {data.type.lower()} camera; allowed: perspective", field="cameras")
-    if "rebar_resolution" in obj:
-        width, height = (int(v) for v in obj["rebar_resolution"])
+    if RESOLUTION in obj:
+        width, height = (int(v) for v in obj[RESOLUTION])
     else:
         share = scene.render.resolution_percentage / 100
         width, height = round(scene.render.resolution_x * share), round(scene.render.resolution_y * share)
@@ -271,18 +272,6 @@ def scene_cameras(scene) -> tuple[list[cam.Intrinsics], list[np.ndarray], list[s
     if not cameras:
         raise UserError("the scene has none; press Sample Cameras or add a camera", field="cameras")
     return [camera_intrinsics(c, scene) for c in cameras], camera_poses(cameras), [c.name for c in cameras]
-
-
-def one_camera_model(cameras: list, scene) -> cam.Intrinsics:
-    """The cameras' shared lens and resolution; cameras that differ are refused in one line."""
-    models = [camera_intrinsics(c, scene) for c in cameras]
-    for obj, model in zip(cameras, models):
-        if model != models[0]:
-            raise UserError(f"'{obj.name}' has fx {model.fx:g} px at {model.width}x{model.height} and "
-                            f"'{cameras[0].name}' fx {models[0].fx:g} px at {models[0].width}x{models[0].height}; "
-                            "a sample has one camera model: give every camera the same lens and resolution",
-                            field="cameras")
-    return models[0]
 
 
 def camera_poses(cameras: list) -> list[np.ndarray]:

@@ -89,7 +89,7 @@ def configure(scene: bpy.types.Scene, intrinsics: Intrinsics, chosen: RenderPres
 
 
 PLACED = "rebar_placed"  # a placed camera's pose and lens as placed: one that differs was changed by hand
-RESOLUTION = "rebar_resolution"  # a camera's own resolution, where not the scene's (scene/read_back.py reads it too)
+RESOLUTION = "rebar_resolution"  # a camera's own resolution, where not the scene's (read_back.camera_intrinsics)
 
 
 def _camera_state(obj) -> str:

@@ -392,8 +392,10 @@ def test_sample_cameras_asks_before_replacing_cameras_moved_or_changed_by_hand(u
     assert render.changed_cameras() == []
 
 
-def test_render_views_writes_the_lens_the_cameras_have_and_refuses_two_lenses(ui, tmp_path):
+def test_render_views_renders_and_writes_each_cameras_own_lens_and_resolution(ui, tmp_path):
     bpy = ui
+    import cv2
+
     from rebar_synth.capture import camera_files
 
     capture = bpy.context.scene.rebar_synth.capture
@@ -402,14 +404,15 @@ def test_render_views_writes_the_lens_the_cameras_have_and_refuses_two_lenses(ui
     add(bpy, "slab", **SLAB)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     bpy.data.objects["View 0000"].data.lens = 30.0
-    with pytest.raises(RuntimeError, match="'View 0001' has fx .* a sample has one camera model"):
-        bpy.ops.rebar_synth.render_views()
-    assert not (tmp_path / "renders" / "images").exists() or not any((tmp_path / "renders" / "images").iterdir())
-    bpy.data.objects["View 0001"].data.lens = 30.0
+    bpy.data.objects["View 0001"]["rebar_resolution"] = [40, 30]  # its own resolution
     assert bpy.ops.rebar_synth.render_views() == {"FINISHED"}
-    intrinsics, _, images = camera_files.read_cameras_json(tmp_path / "renders" / "cameras.json")
-    assert intrinsics.fx == pytest.approx(30.0 / 36.0 * 32)  # the 30 mm lens on a 36 mm sensor, not the phone's
+    models, _, images = camera_files.read_views(tmp_path / "renders" / "cameras.json")
     assert images == ["images/0000.png", "images/0001.png"]
+    assert models[0].fx == pytest.approx(30.0 / 36.0 * 32)  # the 30 mm lens on a 36 mm sensor, not the phone's
+    assert (models[1].width, models[1].height) == (40, 30) and models[1].fx != pytest.approx(models[0].fx)
+    for model, image in zip(models, images):
+        assert cv2.imread(str(tmp_path / "renders" / image)).shape[:2] == (model.height, model.width)
+    assert (bpy.context.scene.render.resolution_x, bpy.context.scene.render.resolution_y) == (32, 24)  # restored
 
 
 def test_bar_ids_stay_within_the_object_index_that_renders_the_masks(ui):
