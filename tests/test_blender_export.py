@@ -251,8 +251,15 @@ def test_export_in_depth_mode_renders_each_camera_with_its_own_lens_and_resoluti
         assert model.fx == pytest.approx(fx_of(camera, width)) and model.fy == model.fx
         assert (model.cx, model.cy) == (width / 2, height / 2)
     assert models[1].fx == pytest.approx(40.0 / 36.0 * 160)
-    colmap_cameras = (sample / "colmap" / "cameras.txt").read_text().splitlines()[1:]
-    assert [line.split()[2:4] for line in colmap_cameras] == [["64", "48"], ["160", "120"]]
+    import pycolmap
+
+    colmap = pycolmap.Reconstruction()
+    colmap.read_text(str(sample / "colmap"))  # one camera per lens, each image on its own
+    assert colmap.num_cameras() == 2
+    for image in colmap.images.values():
+        k = int(Path(image.name).stem)
+        camera = colmap.cameras[image.camera_id]
+        assert (camera.width, camera.height) == sizes[k] and camera.focal_length_x == pytest.approx(models[k].fx)
 
     api = COCO(str(sample / "coco.json"))
     for k, (width, height) in enumerate(sizes):
