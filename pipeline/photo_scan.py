@@ -12,6 +12,7 @@ was found up to then.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import tempfile
@@ -108,8 +109,10 @@ def _reconstruct(images: Path, staging: Path, work: Path, options: PhotoScanOpti
     names = [p.name for p in photos if details["images"][p.name]["status"] == "used"]
     tell(f"structure from motion ({len(names)} images)")
     ordered = all(p.time for p in photos)
+    # Keypoints placed well enough for the focal length that SfM refines from EXIF's start
+    sfm_options = dataclasses.replace(options.sfm, accurate_features=True)
     result = sfm.run_sfm(images, names, [g for g in groups if g.names], work / "sfm",
-                         "time" if ordered else "unordered", options.sfm)
+                         "time" if ordered else "unordered", sfm_options)
     seconds.update(result.seconds)
     details["sfm"] = result.to_dict()
     _check_registration(result, names, options, details)

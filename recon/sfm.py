@@ -45,6 +45,9 @@ class SfmOptions:
     max_features: int = 8192
     seed: int = 0
     sequential_overlap: int = 10  # sequential matching: each image against this many next ones
+    # DSP-SIFT with affine shapes: better-placed keypoints, which a focal length refined from EXIF needs (photos
+    # at 320x240: scale error 0.14-0.24 % with them, 0.0-0.57 % without; renders' fixed cameras do without).
+    accurate_features: bool = False
 
     def check(self) -> "SfmOptions":
         if self.matcher not in MATCHERS:
@@ -159,6 +162,7 @@ def extract_features(database: Path, image_dir: Path, group: CameraGroup, option
                                          camera_params=",".join(f"{p:.9g}" for p in group.params))
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.sift.max_num_features = options.max_features
+    extraction.sift.domain_size_pooling = extraction.sift.estimate_affine_shape = options.accurate_features
     extraction.num_threads = os.cpu_count() or 1  # said outright: "all threads" (-1) logs a memory warning
     cancellable(pycolmap.extract_features, database, image_dir, image_names=list(group.names),
                 camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction,

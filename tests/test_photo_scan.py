@@ -73,9 +73,10 @@ def test_each_visit_is_reconstructed_at_true_scale_from_its_photographs_alone(si
     assert details["reprojection_error_px"] < 0.5
     assert {"features", "matching", "mapping", "scale_and_frame", "dense", "fusion"} <= set(details["seconds"])
     errors = scan_errors(site["truth"], scan)
-    # Measured: -0.50 to -0.57 % and 2.5-2.9 mm with the true focal length, -0.46 % and 2.3 mm with EXIF 7.7 %
-    # off (the PNG renders with the exact focal length: -0.20 %; JPEG coding leaves SfM's focal 0.3 % long).
-    assert errors["cameras"] == 12 and abs(errors["scale_error_pct"]) < 0.7 and errors["camera_median_mm"] < 4.5, errors
+    # The bound, 0.5 %, with EXIF right or 10 % off: SfM refines the focal length, and the scale follows
+    # it (about -2x).  Measured over SfM seeds 0-5 and EXIF -11.5 to +11.5 %: -0.09 to -0.24 %, the focal
+    # length within 0.15 %, cameras 2.2-2.9 mm (without DSP-SIFT's keypoints: 0.0 to -0.57 %, focal +0.3 %).
+    assert errors["cameras"] == 12 and abs(errors["scale_error_pct"]) < 0.5 and errors["camera_median_mm"] < 4.5, errors
     cloud = PlyData.read(str(scan / "points.ply"))["vertex"]
     assert cloud.count > 50_000 and {"red", "green", "blue"} <= {p.name for p in cloud.properties}
     assert np.ptp(np.asarray(cloud["z"])) < 0.5  # metric and Z up: a slab, not a tower
