@@ -186,10 +186,17 @@ def start_cluster(options: ExecutorOptions):
                             processes=True, resources=config.worker_resources(), dashboard_address=":0")
     worker = {"nthreads": config.slots(), "resources": config.worker_resources()}
     if options.cluster == "ssh":
+        import warnings
+
+        import dask
         from distributed import SSHCluster
 
-        return SSHCluster(list(config.hosts), worker_options=worker | {"n_workers": config.workers or 1},
-                          scheduler_options={"dashboard_address": ":8787"}, remote_python=config.python)
+        # SSHCluster reads the scheduler's and workers' addresses from their INFO log lines, and the
+        # nodes take this process's Dask config: they must log at INFO, however quiet this client is.
+        warnings.filterwarnings("ignore", message="DSA is deprecated")  # asyncssh's import; nothing a user can act on
+        with dask.config.set({"logging.distributed": "info"}):
+            return SSHCluster(list(config.hosts), worker_options=worker | {"n_workers": config.workers or 1},
+                              scheduler_options={"dashboard_address": ":8787"}, remote_python=config.python)
     cluster = slurm_cluster(config)
     # Adaptive at a fixed size: a job whose allocation ends is replaced (a plain scale() leaves it gone).
     cluster.adapt(minimum_jobs=config.workers or 1, maximum_jobs=config.workers or 1)

@@ -218,3 +218,42 @@ def test_a_slurm_job_asks_for_the_config_files_resources(tmp_path):
     for line in ("#SBATCH -p gpu", "#SBATCH -t 04:00:00", "#SBATCH --cpus-per-task=8", "#SBATCH --gres=gpu:2",
                  "--resources cores=8,GPU=2"):
         assert line in script, script
+
+
+@pytest.fixture
+def ssh_hosts(tmp_path):
+    """Two host names, node1 and node2, that reach an SSH server on this machine through the user's
+    ~/.ssh (config, known_hosts, a key): what `--cluster ssh` meets on real hosts.  Yields HOME."""
+    import asyncssh
+
+    home = tmp_path / "home"
+    (home / ".ssh").mkdir(parents=True)
+    host_key, client_key = (asyncssh.generate_private_key("ssh-ed25519") for _ in range(2))
+    host_key.write_private_key(str(tmp_path / "host_key"))
+    client_key.write_private_key(str(home / ".ssh" / "id_ed25519"))
+    client_key.write_public_key(str(tmp_path / "authorized_keys"))
+    server = subprocess.Popen([sys.executable, "-W", "ignore", str(Path(__file__).parent / "ssh_host.py"),
+                               str(tmp_path / "host_key"), str(tmp_path / "authorized_keys")],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        port = int(server.stdout.readline())
+        (home / ".ssh" / "known_hosts").write_text(f"[127.0.0.1]:{port} {host_key.export_public_key().decode()}")
+        (home / ".ssh" / "config").write_text(f"Host node1 node2\n  HostName 127.0.0.1\n  Port {port}\n")
+        yield home
+    finally:
+        server.kill()
+        server.wait()
+
+
+def test_an_ssh_cluster_of_two_hosts_makes_the_same_dataset(serial, ssh_hosts, tmp_path):
+    """`--cluster ssh`: the scheduler on node1 and a worker on node2, both started over SSH."""
+    config = tmp_path / "cluster.toml"
+    config.write_text(f'[workers]\ncount = 2\npython = "{sys.executable}"\n[ssh]\nhosts = ["node1", "node2"]\n')
+    out = tmp_path / "d"
+    env = dict(os.environ, HOME=str(ssh_hosts), PYTHONUNBUFFERED="1")
+    result = subprocess.run([sys.executable, "-m", "rebar_synth", "dataset", *TINY, "--count", str(COUNT),
+                             "--executor", "dask", "--cluster", "ssh", "--cluster-config", str(config),
+                             "--out", str(out)], capture_output=True, text=True, timeout=600, env=env)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "workers now, dashboard http" in result.stderr, result.stderr[-2000:]
+    assert _data_files(out) == _data_files(serial)
