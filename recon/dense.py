@@ -143,7 +143,8 @@ def _cpu_depth_maps(workspace: Path, reconstruction, stereo_options, progress) -
     views = registered_views(reconstruction)
     images = [cv2.imread(str(workspace / "images" / name), cv2.IMREAD_COLOR)[..., ::-1] for name, _, _ in views]
     sparse_points = np.array([point.xyz for point in reconstruction.points3D.values()]).reshape(-1, 3)
-    maps = dense_cpu.dense_depth_maps(images, views[0][1], [pose for _, _, pose in views], sparse_points,
+    # each image with its own camera: the undistorted workspace holds one per camera model
+    maps = dense_cpu.dense_depth_maps(images, [K for _, K, _ in views], [pose for _, _, pose in views], sparse_points,
                                       stereo_options or dense_cpu.StereoOptions(), progress=progress)
     stereo = workspace / "stereo"
     for (name, _, _), (depth, normal) in zip(views, maps):

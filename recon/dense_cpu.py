@@ -23,7 +23,7 @@ import numpy as np
 
 from .plane_sweep import drop_grazing, view_depth
 from .stereo_filter import geometric_filter, normals_from_depth, refit_normals
-from .stereo_geometry import pixel_rays, project, relative_pose, to_world
+from .stereo_geometry import per_view, pixel_rays, project, relative_pose, to_world
 from .stereo_matching import to_gray
 from .stereo_options import SWEEPS, StereoOptions
 from .stereo_views import (NEAR_PERCENTILE, ScenePlane, choose_neighbours, depth_range, dominant_plane, fallback_ranges,
@@ -37,41 +37,44 @@ __all__ = ["NEAR_PERCENTILE", "SWEEPS", "ScenePlane", "StereoOptions", "choose_n
            "project", "relative_pose", "to_gray", "to_world", "view_depth"]
 
 
-def dense_depth_maps(images: list[np.ndarray], K: np.ndarray, camera_to_world: list[np.ndarray],
+def dense_depth_maps(images: list[np.ndarray], K: np.ndarray | list[np.ndarray], camera_to_world: list[np.ndarray],
                      points: np.ndarray | None = None, options: StereoOptions = StereoOptions(),
                      progress: Callable[[int, int], None] | None = None,
                      should_stop: Callable[[], bool] | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Filtered (depth, normal) maps of every view: neighbours, depth ranges, sweeps, geometric filter, normals.
 
-    ``points`` are sparse world points (SfM); without them the sweep is fronto-parallel and the depth
+    ``K``: one intrinsic matrix for every view, or one per view (views of several cameras, each image
+    at its own size).  ``points`` are sparse world points (SfM); without them the sweep is fronto-parallel and the depth
     range comes from where the optical axes meet.  ``progress(k, n)`` is called after each view;
     ``should_stop()`` returning True raises KeyboardInterrupt before the next view.
     """
     n = len(images)
-    h, w = np.asarray(images[0]).shape[:2]
+    Ks = per_view(K, n)
+    heights, widths = zip(*(np.asarray(image).shape[:2] for image in images))
     poses = [np.asarray(p, float) for p in camera_to_world]
     points = None if points is None or len(points) == 0 else np.asarray(points, float).reshape(-1, 3)
     neighbours = choose_neighbours(poses, points, options.neighbours, options.min_angle_deg, options.max_angle_deg,
-                                   K=K, width=w, height=h, preferred_angle_deg=options.preferred_angle_deg)
+                                   K=Ks, width=widths, height=heights, preferred_angle_deg=options.preferred_angle_deg)
     scene = None if options.sweep == "fronto" else dominant_plane(points, np.array([p[:3, 3] for p in poses]))
     fallback = fallback_ranges(poses)
     if scene is not None:
-        scene = reach_what_is_seen(images, K, poses, neighbours, points, scene, fallback, options)
+        scene = reach_what_is_seen(images, Ks, poses, neighbours, points, scene, fallback, options)
     depths, normals = [], []
     for view in range(n):
         if should_stop is not None and should_stop():
             raise KeyboardInterrupt("dense stereo stopped")
-        near, far = depth_range(K, poses[view], points, w, h, fallback=fallback[view])
-        top = None if scene is None else plane_near_depth(K, poses[view], scene, w, h)
+        camera = Ks[view], poses[view]
+        near, far = depth_range(*camera, points, widths[view], heights[view], fallback=fallback[view])
+        top = None if scene is None else plane_near_depth(*camera, scene, widths[view], heights[view])
         near = near if top is None else min(near, top / 1.2)
-        depth, normal = view_depth(view, images, K, poses, neighbours[view], near, far, options, scene)
+        depth, normal = view_depth(view, images, Ks, poses, neighbours[view], near, far, options, scene)
         depths.append(depth)
         normals.append(normal)
         if progress is not None:
             progress(view + 1, n)
-    filtered = geometric_filter(depths, K, poses, neighbours, options.max_relative_error, options.min_consistent,
+    filtered = geometric_filter(depths, Ks, poses, neighbours, options.max_relative_error, options.min_consistent,
                                 options.max_reprojection_px)
-    return [refit_normals(d, before, K, options.normal_window) for d, before in zip(filtered, normals)]
+    return [refit_normals(d, before, own_K, options.normal_window) for d, before, own_K in zip(filtered, normals, Ks)]
 
 
 def reach_what_is_seen(images, K, poses, neighbours, points, scene: ScenePlane, fallback, options: StereoOptions,
@@ -86,18 +89,19 @@ def reach_what_is_seen(images, K, poses, neighbours, points, scene: ScenePlane, 
     """
     centres = np.array([p[:3, 3] for p in poses])
     wide = scene.with_top(scene.heights[0] + REACH_SHARE * scene.camera_height(centres))
-    small_K = np.diag([scale, scale, 1.0]) @ K  # pixel i covers [i, i + 1]: coordinates scale exactly
+    # pixel i covers [i, i + 1]: coordinates scale exactly
+    small_K = [np.diag([scale, scale, 1.0]) @ own_K for own_K in per_view(K, len(images))]
     small = [cv2.resize(np.asarray(image), None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA) for image in images]
-    h, w = small[0].shape[:2]
     heights = []
     for view in np.unique(np.linspace(0, len(images) - 1, probes).round().astype(int)):
-        near, far = depth_range(small_K, poses[view], points, w, h, fallback=fallback[view])
-        top = plane_near_depth(small_K, poses[view], wide, w, h)
+        h, w = small[view].shape[:2]
+        near, far = depth_range(small_K[view], poses[view], points, w, h, fallback=fallback[view])
+        top = plane_near_depth(small_K[view], poses[view], wide, w, h)
         depth, _ = view_depth(view, small, small_K, poses, neighbours[view], near if top is None else min(near, top),
                               far, options, wide)
         found = depth > 0
         if found.any():
-            world = to_world(pixel_rays(small_K, w, h)[:, found] * depth[found], poses[view])
+            world = to_world(pixel_rays(small_K[view], w, h)[:, found] * depth[found], poses[view])
             heights.append(float(np.percentile(world @ scene.normal, TOP_PERCENTILE)))
     if not heights:
         return scene

@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from .stereo_filter import normals_from_depth
-from .stereo_geometry import pixel_rays
+from .stereo_geometry import per_view, pixel_rays
 from .stereo_matching import Matcher
 from .stereo_options import StereoOptions
 from .stereo_views import ScenePlane
@@ -177,11 +177,12 @@ def _fill_holes(rho: np.ndarray, rounds: int = 8) -> np.ndarray:
     return filled
 
 
-def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray, camera_to_world: list[np.ndarray],
+def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray | list[np.ndarray], camera_to_world: list[np.ndarray],
                neighbours: list[int], depth_min: float, depth_max: float, options: StereoOptions = StereoOptions(),
                scene: ScenePlane | None = None, details: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Depth (z, float32, 0 = invalid) and normal map (camera frame, towards the camera) of view ``ref``.
 
+    ``K``: one intrinsic matrix for every view, or one per view (each its own lens and image size).
     ``scene`` (from ``dominant_plane``) enables the scene-aligned planes; without it the sweep is
     fronto-parallel between ``depth_min`` and ``depth_max``.  ``details``, when a dict, receives
     the per-pixel score, curvature and texture and the plane count per family (diagnostics).
@@ -190,7 +191,8 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray, camera_to_worl
     if not neighbours:
         return np.zeros((h, w), np.float32), np.zeros((h, w, 3), np.float32)
     poses = [np.asarray(p, float) for p in camera_to_world]
-    rays = pixel_rays(K, w, h)
+    own_K = per_view(K, len(images))[ref]
+    rays = pixel_rays(own_K, w, h)
     matcher = Matcher(images, ref, neighbours, K, poses, options)
     families = _families(poses[ref], rays, matcher, depth_min, depth_max, scene, options)
     if not families:  # the neighbours do not move against the reference (no baseline)
@@ -206,7 +208,7 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray, camera_to_worl
     if border > 0:
         valid[:border], valid[-border:], valid[:, :border], valid[:, -border:] = False, False, False, False
     depth = np.where(valid, 1.0 / np.where(valid, result.rho, 1.0), 0).astype(np.float32)
-    normals = normals_from_depth(depth, K, options.normal_window)
+    normals = normals_from_depth(depth, own_K, options.normal_window)
     depth, normals = drop_grazing(depth, normals, rays, options.max_incidence_deg)
     if details is not None:
         details.update(score=result.score, curvature=result.curvature, texture=matcher.texture,

@@ -6,32 +6,34 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from .stereo_geometry import pixel_rays, project, to_world
+from .stereo_geometry import per_view, pixel_rays, project, to_world
 
 
-def geometric_filter(depths: list[np.ndarray], K: np.ndarray, camera_to_world: list[np.ndarray],
+def geometric_filter(depths: list[np.ndarray], K: np.ndarray | list[np.ndarray], camera_to_world: list[np.ndarray],
                      neighbours: list[list[int]], max_relative_error: float = 0.01, min_consistent: int = 2,
                      max_reprojection_px: float = 1.5) -> list[np.ndarray]:
     """New depth maps keeping only the pixels that at least ``min_consistent`` neighbours confirm.
 
     A pixel's point is projected into a neighbour; the neighbour's depth at that pixel must agree
     within ``max_relative_error`` of the projected depth, and the neighbour's own point there,
-    projected back, must land within ``max_reprojection_px`` of the pixel's centre.
+    projected back, must land within ``max_reprojection_px`` of the pixel's centre.  ``K``: one
+    intrinsic matrix for every view, or one per view (each view's depth map at its own size).
     """
-    h, w = depths[0].shape
     poses = [np.asarray(p, float) for p in camera_to_world]
-    rays = pixel_rays(K, w, h).reshape(3, -1)
-    columns, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-    centres = np.stack([columns.ravel(), rows.ravel()], 1)
+    Ks = per_view(K, len(depths))
+    rays = _rays_per_view(Ks, [depth.shape for depth in depths])
     filtered = []
     for view, depth in enumerate(depths):
+        h, w = depth.shape
+        columns, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+        centres = np.stack([columns.ravel(), rows.ravel()], 1)
         flat = np.asarray(depth, np.float32).ravel()
         has = np.flatnonzero(flat > 0)
-        world = to_world(rays[:, has] * flat[has], poses[view])
+        world = to_world(rays[view][:, has] * flat[has], poses[view])
         votes = np.zeros(len(has), np.int32)
         for other in neighbours[view]:
-            votes += _confirmed(world, centres[has], depths[other], K, poses[other], poses[view], rays,
-                                max_relative_error, max_reprojection_px)
+            votes += _confirmed(world, centres[has], depths[other], (Ks[other], poses[other], rays[other]),
+                                (Ks[view], poses[view]), max_relative_error, max_reprojection_px)
         kept = np.zeros_like(flat)
         confirmed = has[votes >= min_consistent]
         kept[confirmed] = flat[confirmed]
@@ -39,18 +41,30 @@ def geometric_filter(depths: list[np.ndarray], K: np.ndarray, camera_to_world: l
     return filtered
 
 
-def _confirmed(world, pixel_centres, other_depth, K, other_pose, own_pose, rays, max_relative_error,
-               max_reprojection_px) -> np.ndarray:
-    """Which of the world points the other view's depth map confirms (depth, then forward-backward)."""
+def _rays_per_view(Ks: list[np.ndarray], shapes: list[tuple]) -> list[np.ndarray]:
+    """Each view's 3 x (H W) pixel rays, one array shared by the views of one camera (they are large)."""
+    shared: dict = {}
+    for own_K, (h, w) in zip(Ks, shapes):
+        key = (own_K.tobytes(), h, w)
+        if key not in shared:
+            shared[key] = pixel_rays(own_K, w, h).reshape(3, -1)
+    return [shared[(own_K.tobytes(), h, w)] for own_K, (h, w) in zip(Ks, shapes)]
+
+
+def _confirmed(world, pixel_centres, other_depth, other, own, max_relative_error, max_reprojection_px) -> np.ndarray:
+    """Which of the world points the other view's depth map confirms (depth, then forward-backward).
+    ``other``: that view's (K, camera_to_world, pixel rays); ``own``: the points' view's (K, camera_to_world)."""
+    other_K, other_pose, other_rays = other
+    own_K, own_pose = own
     h, w = other_depth.shape
-    uv, z = project(world, K, other_pose)
+    uv, z = project(world, other_K, other_pose)
     with np.errstate(invalid="ignore"):
         column, row = np.floor(uv[:, 0]), np.floor(uv[:, 1])
         inside = (z > 0) & (column >= 0) & (column < w) & (row >= 0) & (row < h)
     index = np.where(inside, row * w + column, 0).astype(np.int64)
     found = np.asarray(other_depth, np.float32).ravel()[index]
     agree = inside & (found > 0) & (np.abs(found - z) <= max_relative_error * np.abs(z))
-    back, _ = project(to_world(rays[:, index] * found, other_pose), K, own_pose)
+    back, _ = project(to_world(other_rays[:, index] * found, other_pose), own_K, own_pose)
     with np.errstate(invalid="ignore"):
         agree &= np.hypot(*(back - pixel_centres).T) <= max_reprojection_px
     return agree

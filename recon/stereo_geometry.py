@@ -16,6 +16,17 @@ def pixel_rays(K: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.einsum("ab,bhw->ahw", np.linalg.inv(K), np.stack([i, j, np.ones_like(i)]))
 
 
+def per_view(K, count: int) -> list[np.ndarray]:
+    """One 3 x 3 intrinsic matrix per view: ``K`` is one for every view, or a sequence of one per view
+    (views of several cameras, each with its own lens and image size)."""
+    matrices = np.asarray(K, float)
+    if matrices.ndim == 2:
+        return [matrices] * count
+    if len(matrices) != count:
+        raise ValueError(f"{len(matrices)} intrinsic matrices for {count} views")
+    return list(matrices)
+
+
 def relative_pose(ref_to_world: np.ndarray, src_to_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """R, t with X_src = R X_ref + t (camera frames)."""
     T = np.linalg.inv(src_to_world) @ ref_to_world

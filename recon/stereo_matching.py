@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .stereo_geometry import relative_pose
+from .stereo_geometry import per_view, relative_pose
 from .stereo_options import StereoOptions
 
 
@@ -46,12 +46,14 @@ _CENTRE_SHIFT = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, 0.5], [0.0, 0.0, 1.0]])  #
 
 @dataclass
 class _Source:
-    """A neighbour: its normalised image and the plane-induced homography K (R + t m^T) K^-1 in OpenCV indices.
+    """A neighbour: its normalised image and the plane-induced homography K_src (R + t m^T) K_ref^-1 in
+    OpenCV indices (each view with its own lens and image size).
 
     A plane is m with m . X = 1 in the reference camera frame, so a pixel's inverse depth is m . ray.
     """
 
     norm: np.ndarray
+    reference_shape: tuple  # (h, w) of the reference: the warps' output
     rotation: np.ndarray  # 3 x 3: where a reference pixel lands at infinite depth
     translation: np.ndarray  # 3: what a unit of inverse depth adds
     inverse_K: np.ndarray  # OpenCV index -> camera ray
@@ -69,16 +71,16 @@ class _Source:
             return x[0] / x[2], x[1] / x[2], x[2]
 
 
-def _source(norm, K, ref_pose, src_pose) -> _Source:
+def _source(norm, reference_shape, K_ref, K_src, ref_pose, src_pose) -> _Source:
     R, t = relative_pose(ref_pose, src_pose)
     to_index = np.linalg.inv(_CENTRE_SHIFT)
-    inverse_K = np.linalg.inv(K) @ _CENTRE_SHIFT
-    return _Source(norm, to_index @ K @ R @ inverse_K, to_index @ K @ t, inverse_K)
+    inverse_K = np.linalg.inv(K_ref) @ _CENTRE_SHIFT
+    return _Source(norm, reference_shape, to_index @ K_src @ R @ inverse_K, to_index @ K_src @ t, inverse_K)
 
 
 def _warp_plane(src: _Source, plane: np.ndarray) -> np.ndarray:
     """The neighbour sampled where each reference pixel's ray meets the plane (0 outside the neighbour)."""
-    h, w = src.norm.shape
+    h, w = src.reference_shape
     return cv2.warpPerspective(src.norm, src.homography(plane), (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
@@ -125,12 +127,14 @@ class Matcher:
     """Scores of one reference against its neighbours, for plane hypotheses or per-pixel depths."""
 
     def __init__(self, images, ref, neighbours, K, camera_to_world, options: StereoOptions):
+        """``K``: one intrinsic matrix for every view, or one per view."""
         grays = [to_gray(images[i]) for i in [ref, *neighbours]]
         if options.smooth_sigma > 0:
             grays = [cv2.GaussianBlur(g, (0, 0), options.smooth_sigma) for g in grays]
         self.reference, self.texture = _normalised(grays[0], options.norm_window)
-        self.sources = [_source(_normalised(g, options.norm_window)[0], K, camera_to_world[ref], camera_to_world[n])
-                        for g, n in zip(grays[1:], neighbours)]
+        Ks = per_view(K, len(images))
+        self.sources = [_source(_normalised(g, options.norm_window)[0], grays[0].shape, Ks[ref], Ks[n],
+                                camera_to_world[ref], camera_to_world[n]) for g, n in zip(grays[1:], neighbours)]
         self.guided = _Guided(grays[0], options.guide_radius, options.guide_eps)
         self.keep = max(1, int(round(len(self.sources) * options.keep_best)))
         self.window = options.match_window
@@ -147,9 +151,9 @@ class Matcher:
 
     def seen_by(self, rho: np.ndarray, margin: float) -> np.ndarray:
         """How many neighbours see each pixel's point, ``margin`` px inside their border."""
-        h, w = rho.shape
-        count = np.zeros((h, w), np.int32)
+        count = np.zeros(rho.shape, np.int32)
         for s in self.sources:
+            h, w = s.norm.shape
             u, v, z = s.landing(rho)
             with np.errstate(invalid="ignore"):
                 count += (z > 0) & (u >= margin) & (u <= w - 1 - margin) & (v >= margin) & (v <= h - 1 - margin)

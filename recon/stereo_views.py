@@ -13,15 +13,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .planes import ransac_plane
-from .stereo_geometry import project
+from .stereo_geometry import per_view, project
 
 NEAR_PERCENTILE = 0.1  # of the sparse points: bars are a thin tail of them (see depth_range)
 TAIL_POINTS = 5  # the fewest sparse points that set an end of the sweep
 
 
 def choose_neighbours(camera_to_world: list[np.ndarray], points: np.ndarray | None, count: int,
-                      min_angle_deg: float = 5.0, max_angle_deg: float = 35.0, K: np.ndarray | None = None,
-                      width: int | None = None, height: int | None = None,
+                      min_angle_deg: float = 5.0, max_angle_deg: float = 35.0, K=None, width=None, height=None,
                       preferred_angle_deg: float = 10.0) -> list[list[int]]:
     """Per view, up to ``count`` other views that overlap it best at a usable triangulation angle.
 
@@ -31,7 +30,8 @@ def choose_neighbours(camera_to_world: list[np.ndarray], points: np.ndarray | No
     shared points times a preference for ``preferred_angle_deg``.  Without
     points: the angle where the two optical axes pass closest, ranked by the
     same preference.  A point is seen by a view when it projects into the
-    image (K, width and height given) or lies within 35 degrees of its axis.
+    image (K, width and height given: each one for every view, or a sequence of one per view) or
+    lies within 35 degrees of its axis.
     """
     poses = [np.asarray(p, float) for p in camera_to_world]
     if points is not None and len(points):
@@ -61,7 +61,9 @@ def _neighbours_by_points(poses, points, count, min_angle_deg, max_angle_deg, K,
     if len(points) > 5000:  # the medians need no more; keeps 80 views under a second
         points = points[rng.choice(len(points), 5000, replace=False)]
     centres = np.array([p[:3, 3] for p in poses])
-    seen = np.array([_in_view(points, K, p, width, height) for p in poses])
+    Ks = [None] * len(poses) if K is None else per_view(K, len(poses))
+    widths, heights = (value if isinstance(value, (list, tuple)) else [value] * len(poses) for value in (width, height))
+    seen = np.array([_in_view(points, own_K, p, w, h) for own_K, p, w, h in zip(Ks, poses, widths, heights)])
     shared_counts = seen.astype(np.int32) @ seen.T.astype(np.int32)
     directions = points[None] - centres[:, None]  # views x points x 3
     directions /= np.linalg.norm(directions, axis=2, keepdims=True)
