@@ -300,7 +300,7 @@ def project(points: np.ndarray, K: np.ndarray, camera_to_world: np.ndarray) -> n
     return homogeneous[:, :2] / homogeneous[:, 2:3]
 
 
-def _dlt_point(projections: list[np.ndarray], pixels: list[np.ndarray]) -> np.ndarray:
+def dlt_point(projections: list[np.ndarray], pixels: list[np.ndarray]) -> np.ndarray:
     rows = []
     for P, (u, v) in zip(projections, pixels):
         rows += [u * P[2] - P[0], v * P[2] - P[1]]
@@ -321,7 +321,7 @@ def triangulate(observations: list[tuple[np.ndarray, np.ndarray]], K: np.ndarray
     K = np.asarray(K, dtype=float)
     projections = [projection_matrix(K, pose) for pose, _ in observations]
     pixels = np.array([np.asarray(corners, dtype=float).reshape(4, 2) for _, corners in observations])
-    initial = np.array([_dlt_point(projections, pixels[:, k]) for k in range(4)])
+    initial = np.array([dlt_point(projections, pixels[:, k]) for k in range(4)])
 
     def residuals(flat):
         points = np.c_[flat.reshape(4, 3), np.ones(4)]

@@ -250,7 +250,7 @@ def cmd_reconstruct(args) -> int:
     details = _reconstruct(args.images, args.out, photo_scan_options(args))
     scale = details["scale"]
     tags = "" if scale.get("spread_between_tags_pct") is None else \
-        f", tags agree within {scale['spread_between_tags_pct']:.2f} %"
+        f", tags {scale['spread_between_tags_pct']:.2f} % apart"
     edges = "" if scale.get("edge_spread_pct") is None else f" (edges within {scale['edge_spread_pct']:.2f} %{tags})"
     print(f"wrote {args.out}: {details['points']:,} points from {details['sfm']['registered']} of "
           f"{len(details['images'])} images, scale from {scale['source']}{edges}, reprojection "

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from ..capture.cameras import SAMPLERS
@@ -245,8 +246,10 @@ def _photo_arguments(parser) -> None:
     group = parser.add_argument_group("photographs")
     group.add_argument("--apriltag-mm", help="black square of the tag(s) in mm: one size for every 36h11 tag "
                                              "(80), or per id (0:80,1:120; several tags check each other)")
-    group.add_argument("--scale-points", help="instead of a tag: two sparse point ids and their distance in mm "
-                                              "(ID,ID,MM; ids from a first run's SCAN/sparse in COLMAP's GUI); up "
+    group.add_argument("--scale-points", help="instead of a tag: a known distance, as a .json file of two points "
+                                              "each clicked in two or more photographs ({\"distance_mm\": 500, "
+                                              "\"points\": [{\"IMG_1.jpg\": [x, y], \"IMG_2.jpg\": [x, y]}, "
+                                              "{...}]}), or ID,ID,MM: two sparse point ids of this run's model; up "
                                               "from the dominant ground plane")
     group.add_argument("--camera", help="overrides EXIF: FOCAL_MM,SENSOR_WIDTH_MM or FOCAL_PX")
     group.add_argument("--camera-model", default="SIMPLE_RADIAL", choices=CAMERA_MODELS,
@@ -293,13 +296,39 @@ def _tag_sizes(text: str | None) -> dict:
     return sizes
 
 
-def _scale_points(text: str | None) -> tuple | None:
+def _scale_points(text: str | None) -> tuple | dict | None:
     if text is None:
         return None
+    if text.lower().endswith(".json"):
+        return _clicked_scale_points(Path(text))
     values = _numbers(text, ",", "--scale-points", "ID,ID,MM, e.g. 1204,3310,500")
     if len(values) != 3 or not values[0].is_integer() or not values[1].is_integer() or values[2] <= 0:
         raise UserError(f"{text!r} is not allowed; allowed: ID,ID,MM, e.g. 1204,3310,500", field="--scale-points")
     return int(values[0]), int(values[1]), values[2]
+
+
+def _clicked_scale_points(path: Path) -> dict:
+    """{"distance_mm": 500, "points": [{"IMG_1.jpg": [x, y], "IMG_2.jpg": [x, y]}, {...}]}: two points, each
+    in two or more photographs' pixels (the top-left pixel's centre at 0.5, 0.5), and their distance."""
+    allowed = ('a .json file {"distance_mm": 500, "points": [{"IMG_1.jpg": [x, y], "IMG_2.jpg": [x, y]}, '
+               '{...}]}: two points, each in 2 or more photographs')
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise UserError(f"'{path}' is not readable as JSON ({exc}); allowed: {allowed}", field="--scale-points") from None
+    points = document.get("points") if isinstance(document, dict) else None
+    distance = document.get("distance_mm") if isinstance(document, dict) else None
+    if (not isinstance(distance, (int, float)) or isinstance(distance, bool) or not distance > 0
+            or not isinstance(points, list) or len(points) != 2
+            or not all(isinstance(p, dict) and len(p) >= 2 and all(_is_pixel(xy) for xy in p.values()) for p in points)):
+        raise UserError(f"'{path}' is not allowed; allowed: {allowed}", field="--scale-points")
+    return {"distance_mm": float(distance), "points": [{name: tuple(map(float, xy)) for name, xy in p.items()}
+                                                       for p in points]}
+
+
+def _is_pixel(xy) -> bool:
+    return (isinstance(xy, list) and len(xy) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in xy))
 
 
 def _camera(text: str | None) -> tuple | None:

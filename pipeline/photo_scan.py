@@ -44,7 +44,9 @@ PLANE_INLIER_M = 0.01
 @dataclass(frozen=True)
 class PhotoScanOptions:
     apriltag_mm: dict = field(default_factory=dict)  # tag id (or None: any id) -> black square in mm
-    scale_points: tuple | None = None  # (sparse point id, sparse point id, distance in mm)
+    # (sparse point id, sparse point id, distance in mm), or two points clicked in photographs:
+    # {"distance_mm": mm, "points": [{image name: (x, y), ...}, {...}]}
+    scale_points: tuple | dict | None = None
     camera: tuple | None = None  # (focal_mm, sensor_width_mm) or (focal_px,): overrides EXIF
     camera_model: str = "SIMPLE_RADIAL"
     sfm: sfm.SfmOptions = field(default_factory=sfm.SfmOptions)
@@ -334,43 +336,86 @@ def _in_common_pixels(views: list, K: np.ndarray) -> list:
 
 
 def _frame_from_tags(calibrations: dict, details: dict) -> np.ndarray:
+    def best(ids):  # the frame tag: the most views, then the largest
+        return max(ids, key=lambda k: (calibrations[k].views, calibrations[k].size_m))
+
     scales = {tag_id: c.scale for tag_id, c in calibrations.items()}
-    scale = float(np.median(list(scales.values())))
-    spread_pct = 100.0 * (max(scales.values()) - min(scales.values())) / scale
-    reference_id = max(calibrations, key=lambda k: (calibrations[k].views, calibrations[k].size_m))
+    scale, off_pct, left_out = _agreed_scale(scales, best(calibrations))
+    reference_id = best((set(calibrations) - left_out) or set(calibrations))
     reference = calibrations[reference_id]
+    spread_pct = 100.0 * (max(scales.values()) - min(scales.values())) / float(np.median(list(scales.values())))
     corners = scale * np.asarray(reference.corners_model)
     rigid = align.rigid_fit(corners, apriltag.tag_corners_world(np.zeros(3), reference.size_m))
     details["apriltag"].update(
         tags={str(k): {"size_mm": round(c.size_m * 1000, 3), "views": c.views, "scale": round(c.scale, 8),
+                       "off_agreed_scale_pct": round(off_pct[k], 4), "consistent": k not in left_out,
                        "reprojection_px": round(c.reprojection_px, 4), "edge_spread_pct": round(c.edge_spread_pct, 4)}
               for k, c in calibrations.items()},
         scale=round(scale, 8), scale_spread_between_tags_pct=round(spread_pct, 4), frame_tag=reference_id)
     details["scale"] = {"source": "apriltag", "value": round(scale, 8),
                         "edge_spread_pct": round(max(c.edge_spread_pct for c in calibrations.values()), 4),
                         "spread_between_tags_pct": round(spread_pct, 4) if len(calibrations) > 1 else None}
-    if len(calibrations) > 1 and spread_pct > TAG_CONSISTENCY_PCT:
+    for tag_id in sorted(left_out):
+        pct, declared = off_pct[tag_id], calibrations[tag_id].size_m * 1000
         details.setdefault("warnings", []).append(
-            f"the tags' scales differ by {spread_pct:.2f} % (over {TAG_CONSISTENCY_PCT:g} %): check their sizes")
+            f"tag {tag_id} is inconsistent: declared {declared:g} mm, it measures {declared / (1 + pct / 100):.1f} mm "
+            f"by the other tags' scale ({pct:+.2f} %, over {TAG_CONSISTENCY_PCT:g} %); the scale leaves it out: check "
+            "its size")
     return np.hstack([rigid[:, :3] * scale, rigid[:, 3:]])
 
 
-def _scale_points_frame(rec, scale_points: tuple, details: dict) -> np.ndarray:
-    first, second, distance_mm = scale_points
-    for point_id in (first, second):
-        if not rec.exists_point3D(point_id):
-            raise UserError(f"sparse point {point_id} is not in the model (it has {rec.num_points3D()} points; "
-                            "read the ids in COLMAP's GUI from a first run's SCAN/sparse)", field="--scale-points")
-    length = float(np.linalg.norm(rec.point3D(first).xyz - rec.point3D(second).xyz))
+def _agreed_scale(scales: dict, reference_id: int) -> tuple[float, dict, set]:
+    """The tags' scale and each tag's departure from it (%).  The centre is the median scale, or with two tags
+    the frame tag's (two that disagree cannot say which is wrong); tags more than TAG_CONSISTENCY_PCT off
+    the centre are left out of the scale, which is the median of the rest."""
+    centre = scales[reference_id] if len(scales) == 2 else float(np.median(list(scales.values())))
+    left_out = {tag_id for tag_id, s in scales.items() if abs(100.0 * (s / centre - 1)) > TAG_CONSISTENCY_PCT}
+    scale = float(np.median([s for tag_id, s in scales.items() if tag_id not in left_out] or [centre]))
+    return scale, {tag_id: 100.0 * (s / scale - 1) for tag_id, s in scales.items()}, left_out
+
+
+def _scale_points_frame(rec, scale_points, details: dict) -> np.ndarray:
+    """``scale_points``: (sparse point id, sparse point id, mm), or {"distance_mm", "points": two
+    {image name: (x, y)}}, each point clicked in two or more photographs and triangulated here."""
+    if isinstance(scale_points, dict):
+        ends = [_point_from_pixels(rec, pixels, details) for pixels in scale_points["points"]]
+        distance_mm, used = scale_points["distance_mm"], {"pixels": scale_points["points"]}
+    else:
+        first, second, distance_mm = scale_points
+        for point_id in (first, second):
+            if not rec.exists_point3D(point_id):
+                raise UserError(f"sparse point {point_id} is not in the model (it has {rec.num_points3D()} points; "
+                                "read the ids in COLMAP's GUI from a first run's SCAN/sparse)", field="--scale-points")
+        ends, used = [rec.point3D(first).xyz, rec.point3D(second).xyz], {"points": [first, second]}
+    length = float(np.linalg.norm(np.asarray(ends[0]) - np.asarray(ends[1])))
     scale = distance_mm / 1000.0 / length
     xyz = scale * np.array([p.xyz for p in rec.points3D.values()])
     centres = scale * np.array([c[:3, 3] for c in align.camera_poses(rec).values()])
     normal, origin, share = _ground_plane(xyz, centres)
     rotation = _rotation_onto_z(normal)
-    details["scale"] = {"source": "scale points", "value": round(scale, 8), "points": [first, second],
-                        "distance_mm": distance_mm}
+    details["scale"] = {"source": "scale points", "value": round(scale, 8), **used, "distance_mm": distance_mm}
     details["up"] = {"source": "dominant ground plane", "inlier_share": round(share, 4)}
     return np.hstack([rotation * scale, (-rotation @ origin)[:, None]])
+
+
+def _point_from_pixels(rec, pixels: dict, details: dict) -> np.ndarray:
+    """One point seen at ``pixels`` (image name -> x, y in its stored pixels), triangulated with SfM's cameras."""
+    poses = align.camera_poses(rec)
+    unknown = sorted(name for name in pixels if name not in details["images"])
+    if unknown:
+        raise UserError(f"'{unknown[0]}' is not one of the photographs; allowed: names as in --images "
+                        f"({next(iter(details['images']))}, ...)", field="--scale-points")
+    unregistered = sorted(name for name in pixels if name not in poses)
+    if len(pixels) - len(unregistered) < 2:
+        raise PhotoScanFailed(f"--scale-points: a point is clicked in {len(pixels) - len(unregistered)} registered "
+                              f"images ({', '.join(unregistered)} not registered); at least 2 are needed", details)
+    projections, undistorted = [], []
+    for name, xy in pixels.items():
+        if name in poses:
+            camera = rec.cameras[rec.find_image_with_name(name).camera_id]
+            projections.append(apriltag.projection_matrix(_pinhole(camera), poses[name]))
+            undistorted.append(_undistort(camera, np.array([xy], dtype=float))[0])
+    return apriltag.dlt_point(projections, undistorted)
 
 
 def _ground_plane(xyz: np.ndarray, centres: np.ndarray, trials: int = 500) -> tuple[np.ndarray, np.ndarray, float]:

@@ -45,8 +45,9 @@ class SfmOptions:
     max_features: int = 8192
     seed: int = 0
     sequential_overlap: int = 10  # sequential matching: each image against this many next ones
-    # DSP-SIFT with affine shapes: better-placed keypoints, which a focal length refined from EXIF needs (photos
-    # at 320x240: scale error 0.14-0.24 % with them, 0.0-0.57 % without; renders' fixed cameras do without).
+    # DSP-SIFT with affine shapes: better-placed keypoints, which a focal length refined from EXIF needs (12
+    # photos at 320x240: the scale 0.09-0.24 % off with them, 0.0-0.57 % without; extraction 7x as long there,
+    # 1.4x at 1920x1440).  Renders' cameras are known and held: they do without.
     accurate_features: bool = False
 
     def check(self) -> "SfmOptions":

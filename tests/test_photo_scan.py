@@ -1,12 +1,12 @@
 """From photographs alone to reports: reconstruct, inspect and survey on photographs with no truth
 attached, as a site engineer's phone leaves them.
 
-The photographs are Cycles renders of a small slab with a 150 mm AprilTag beside it (a 12-view walk
-at 320x240), written as JPEG with the EXIF a phone writes (make, model, focal length, its 35 mm
-equivalent, time).  The sample's cameras.json, spec.json and gt_points.ply are moved out of reach
-before any command runs; the test alone reads them, to measure the scale and camera errors.  One
-visit's EXIF says 28 mm where the lens is 26 mm (7.7 % off): SfM refines the focal length, and the
-tag still gives the scale.
+The photographs are Cycles renders of a small slab with two AprilTags beside it, 150 mm and 100 mm
+(a 12-view walk at 320x240), written as JPEG with the EXIF a phone writes (make, model, focal length,
+its 35 mm equivalent, time).  The sample's cameras.json, spec.json and gt_points.ply are moved out of
+reach before any command runs; the test alone reads them, to measure the scale and camera errors.
+One visit's EXIF says 28 mm where the lens is 26 mm (7.7 % off): SfM refines the focal length, and
+the tags still give the scale.
 """
 
 from __future__ import annotations
@@ -21,18 +21,38 @@ import pytest
 from plyfile import PlyData
 
 from conftest import run_cli
-from rebar_synth.capture import apriltag
-from rebar_synth.capture.cameras import PHONE_EQUIVALENT_FOCAL_MM
+from rebar_synth.capture import apriltag, camera_files
+from rebar_synth.capture.cameras import PHONE_EQUIVALENT_FOCAL_MM, bar_bounds
+from rebar_synth.cli.parser import parse_params
 from rebar_synth.formats import exif
-from rebar_synth.pipeline.sample_photos import scan_errors, write_photos
+from rebar_synth.model import layouts
+from rebar_synth.model.spec import bar_models
+from rebar_synth.pipeline.sample import APRILTAG_GAP_M, APRILTAG_LIFT_M
+from rebar_synth.pipeline.sample_photos import photo_name, scan_errors, write_photos
 
-CAPTURE = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
-           "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--mode", "depth", "--images", "--views",
-           "12", "--sampler", "walk", "--distance", "0.5-0.6", "--resolution", "320x240", "--preset", "draft",
-           "--apriltag-mm", "150"]
+SLAB = ["bars_x=4", "bars_y=4", "chairs=false", "spacing_x_m=0.12", "spacing_y_m=0.12"]
+CAPTURE = ["--mode", "depth", "--images", "--views", "12", "--sampler", "walk", "--distance", "0.5-0.6", "--resolution",
+           "320x240", "--preset", "draft"]
+TAGS_MM = {0: 150.0, 1: 100.0}  # id 0 where `sample --apriltag-mm 150` puts it, id 1 on its left
+TAGS = "0:150,1:100"
+SECOND_TAG_OFFSET_M = -0.22  # along x from tag 0: in 8 of the 12 views, beside tag 0 in 6
 TRUTH_FILES = ("cameras.json", "spec.json", "gt_points.ply", "colmap", "points.ply", "metrics.json", "coco.json",
                "masks")
 WRONG_FOCAL_35MM = 28.0  # EXIF's claim; the renders' lens is PHONE_EQUIVALENT_FOCAL_MM (26 mm)
+TAG_SPREAD_PCT = 1.0
+SCALE_POINTS_ERROR_PCT = 0.5  # measured -0.12 %, as the tags gave on the same photographs
+
+
+def _slab_with_two_tags(path: Path) -> Path:
+    spec = layouts.make_spec("slab", 1, parse_params(SLAB))
+    low, high = bar_bounds(bar_models(spec))
+    centre = np.array([(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - apriltag.texture_side_m(
+        TAGS_MM[0] / 1000, apriltag.CARD_QUIET_ZONE_CELLS) / 2, APRILTAG_LIFT_M])
+    spec["markers"] = [{"type": "apriltag", "family": "36h11", "id": tag_id, "size_m": size_mm / 1000,
+                        "center_m": (centre + [SECOND_TAG_OFFSET_M * tag_id, 0, 0]).round(6).tolist(), "yaw_deg": 0.0}
+                       for tag_id, size_mm in TAGS_MM.items()]
+    path.write_text(json.dumps(spec), encoding="utf-8")
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -40,13 +60,16 @@ def site(tmp_path_factory) -> dict:
     """The renders, a design a user would hold, and the truth moved to where no command looks."""
     root = tmp_path_factory.mktemp("site")
     sample = root / "capture"
-    result = run_cli("sample", *CAPTURE, "--out", str(sample), timeout=900)
+    result = run_cli("sample", "--spec", str(_slab_with_two_tags(root / "drawn.json")), *CAPTURE, "--out", str(sample),
+                     timeout=900)
     assert result.returncode == 0, result.stderr
     hidden = root / "hidden_truth"
     hidden.mkdir()
     shutil.copy(sample / "spec.json", root / "design.json")  # no defects: the design is the spec as drawn
     for name in TRUTH_FILES:
         shutil.move(str(sample / name), str(hidden / name))
+    (root / "drawn.json").unlink()
+    assert sorted(path.name for path in sample.iterdir()) == ["images"]  # nothing of the truth beside the photos
     return {"root": root, "renders": sample, "truth": hidden, "design": root / "design.json"}
 
 
@@ -57,7 +80,7 @@ def survey(site) -> Path:
     write_photos(site["renders"] / "images", visits / "2026-03-09", WRONG_FOCAL_35MM)
     out = site["root"] / "survey"
     result = run_cli("survey", "--design", str(site["design"]), "--visits", str(visits / "2026-03-09"),
-                     str(visits / "2026-03-02"), "--out", str(out), "--apriltag-mm", "150", timeout=900)
+                     str(visits / "2026-03-02"), "--out", str(out), "--apriltag-mm", TAGS, timeout=900)
     assert result.returncode == 0, result.stderr
     return out
 
@@ -70,6 +93,10 @@ def test_each_visit_is_reconstructed_at_true_scale_from_its_photographs_alone(si
     assert all(entry["status"] == "registered" for entry in details["images"].values())
     assert details["camera_groups"][0]["focal_source"] == "EXIF 35 mm-equivalent focal length"
     assert details["scale"]["source"] == "apriltag" and details["scale"]["edge_spread_pct"] < 1.0
+    tags = details["apriltag"]["tags"]  # the two sizes check each other
+    assert {k: t["size_mm"] for k, t in tags.items()} == {"0": 150.0, "1": 100.0}, tags
+    assert all(t["consistent"] and t["views"] >= 4 for t in tags.values()) and "warnings" not in details, details
+    assert details["scale"]["spread_between_tags_pct"] < TAG_SPREAD_PCT, details["apriltag"]
     assert details["reprojection_error_px"] < 0.5
     assert {"features", "matching", "mapping", "scale_and_frame", "dense", "fusion"} <= set(details["seconds"])
     errors = scan_errors(site["truth"], scan)
@@ -110,11 +137,61 @@ def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
     assert summary["tracking"]["checkpoints"] == ["2026-03-02", "2026-03-09"]
 
 
+def test_a_tag_declared_10_percent_too_large_is_reported_inconsistent_and_left_out_of_the_scale(site, survey,
+                                                                                               tmp_path):
+    """Tag 1 is 100 mm; the user says 110.  Two tags cannot say which is wrong: tag 0, the frame tag (more
+    views), keeps the scale, and the one line names tag 1 with the size it measures."""
+    photos = survey.parent / "visits" / "2026-03-02"
+    result = run_cli("reconstruct", "--images", str(photos), "--out", str(tmp_path / "scan"), "--apriltag-mm",
+                     "0:150,1:110", timeout=600)
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stdout.splitlines() if "warning:" in line]
+    assert len(warnings) == 1 and "tag 1 is inconsistent: declared 110 mm, it measures " in warnings[0], result.stdout
+    measured_mm = float(warnings[0].split("it measures ")[1].split(" mm")[0])
+    assert abs(measured_mm - TAGS_MM[1]) < 1.0, warnings  # measured: 99.9 mm
+    details = json.loads((tmp_path / "scan" / "reconstruction.json").read_text())
+    tags = details["apriltag"]["tags"]
+    assert tags["0"]["consistent"] and not tags["1"]["consistent"] and details["apriltag"]["frame_tag"] == 0
+    assert abs(tags["1"]["off_agreed_scale_pct"] - 10) < TAG_SPREAD_PCT, tags
+    assert abs(details["scale"]["spread_between_tags_pct"] - 10) < TAG_SPREAD_PCT and len(details["warnings"]) == 1
+    assert abs(scan_errors(site["truth"], tmp_path / "scan")["scale_error_pct"]) < 0.5
+
+
+def test_a_known_distance_clicked_in_the_photographs_gives_the_scale_and_the_ground_gives_up(site, survey, tmp_path):
+    """--scale-points with two points, each at its pixels in three photographs: the tags' outer corners, as
+    a user would click the ends of a tape (here at the true projections), 0.35 m apart."""
+    spec = json.loads((site["truth"] / "spec.json").read_text())
+    intrinsics, poses, _ = camera_files.read_cameras_json(site["truth"] / "cameras.json")
+    K = np.array([[intrinsics.fx, 0, intrinsics.cx], [0, intrinsics.fy, intrinsics.cy], [0, 0, 1]])
+    ends = []
+    for marker, side in zip(spec["markers"], (max, min)):  # tag 0's corner away from tag 1, and tag 1's from tag 0
+        corners = apriltag.tag_corners_world(np.array(marker["center_m"]), marker["size_m"])
+        ends.append(side(corners, key=lambda corner: corner[0]))
+    views = [0, 3, 6]  # both ends in view
+    clicked = {"distance_mm": float(np.linalg.norm(ends[0] - ends[1]) * 1000),
+               "points": [{photo_name(k): apriltag.project(end[None], K, poses[k])[0].tolist() for k in views}
+                          for end in ends]}
+    (tmp_path / "tape.json").write_text(json.dumps(clicked))
+    photos = survey.parent / "visits" / "2026-03-02"
+    result = run_cli("reconstruct", "--images", str(photos), "--out", str(tmp_path / "scan"), "--scale-points",
+                     str(tmp_path / "tape.json"), timeout=600)
+    assert result.returncode == 0, result.stderr
+    assert "scale from scale points" in result.stdout and "warning" not in result.stdout, result.stdout
+    details = json.loads((tmp_path / "scan" / "reconstruction.json").read_text())
+    assert details["scale"]["source"] == "scale points" and details["up"]["source"] == "dominant ground plane"
+    assert "apriltag" not in details
+    errors = scan_errors(site["truth"], tmp_path / "scan")
+    assert abs(errors["scale_error_pct"]) < SCALE_POINTS_ERROR_PCT, errors
+    cloud = PlyData.read(str(tmp_path / "scan" / "points.ply"))["vertex"]
+    assert np.ptp(np.percentile(np.asarray(cloud["z"]), [1, 99])) < 0.1  # Z up from the ground (measured 0.08 m)
+
+
 @pytest.mark.parametrize("case, message", [
     ("no_focal_length", "have no EXIF focal length nor 35 mm equivalent; give --camera"),
     ("blurred", "of 12 images are blurred"),
-    ("tag_covered", "tag 36h11 not detected in any of 12 images; seen at most"),
+    ("tag_covered", "tag 36h11 id 0, 1 not detected in any of 12 images; seen at most"),
     ("tag_in_one_view", "seen in only one of"),
+    ("too_few_registered", "need 50%): the views overlap too little"),
 ])
 def test_photographs_that_give_no_scan_say_why_on_one_line_and_exit_3(site, tmp_path, case, message):
     without = case == "no_focal_length"
@@ -122,21 +199,45 @@ def test_photographs_that_give_no_scan_say_why_on_one_line_and_exit_3(site, tmp_
                           None if without else 4.2, blur_px=6.0 if case == "blurred" else 0.0)
     if case == "tag_covered":
         _cover_the_tag(photos)
-    kept = ("IMG_0002.jpg", "IMG_0009.jpg", "IMG_0010.jpg", "IMG_0011.jpg")  # of these, only 9 sees the tag
+    if case == "too_few_registered":
+        _replace_with_noise(photos, keep=("IMG_0004.jpg", "IMG_0005.jpg", "IMG_0006.jpg", "IMG_0007.jpg"))
+    kept = ("IMG_0002.jpg", "IMG_0009.jpg", "IMG_0010.jpg", "IMG_0011.jpg")  # of these, only 9 sees tag 0
     if case == "tag_in_one_view":
         for path in photos.glob("*.jpg"):
             if path.name not in kept:
                 path.unlink()
     out = tmp_path / "scan"
-    result = run_cli("reconstruct", "--images", str(photos), "--out", str(out), "--apriltag-mm", "150")
+    result = run_cli("reconstruct", "--images", str(photos), "--out", str(out), "--apriltag-mm", TAGS)
     assert result.returncode == 3, result.stderr
     assert result.stderr.startswith("unusable: ") and result.stderr.count("\n") == 1 and message in result.stderr
     details = json.loads((out / "reconstruction.json").read_text())
     assert details["status"] == "failed" and message in details["reason"]
     assert len(details["images"]) == (len(kept) if case == "tag_in_one_view" else 12)
-    if case == "tag_in_one_view":
-        assert "(IMG_0009.jpg)" in result.stderr and details["apriltag"]["seen"] == {"0": ["IMG_0009.jpg"]}
+    if case == "tag_in_one_view":  # tag 1 shows in IMG_0002 alone
+        assert "id 0 seen in only one of 4 images (IMG_0009.jpg)" in result.stderr
+        assert details["apriltag"]["seen"]["0"] == ["IMG_0009.jpg"]
+        assert all(len(views) == 1 for views in details["apriltag"]["seen"].values()), details["apriltag"]
+    if case == "tag_covered":
+        assert details["apriltag"]["seen"] == {} and "tags" not in details["apriltag"]
+    if case == "too_few_registered":
+        failed = [name for name, entry in details["images"].items() if entry["status"] == "failed"]
+        assert len(failed) >= 8 and all("not registered by SfM" in details["images"][n]["reason"] for n in failed)
+        assert details["sfm"]["registered"] <= 4 and "apriltag" not in details
+    if case == "blurred":
+        assert all(entry["status"] == "blurred" for entry in details["images"].values()) and "sfm" not in details
+    if case == "no_focal_length":
+        assert all(entry["reason"] == "EXIF has no focal length" for entry in details["images"].values())
     assert not (out / "points.ply").exists()
+
+
+def _replace_with_noise(photos: Path, keep: tuple) -> None:
+    """Photographs of nothing (smoothed noise, about as sharp as the renders, same EXIF) but for ``keep``."""
+    rng = np.random.default_rng(0)
+    for path in sorted(photos.glob("*.jpg")):
+        if path.name not in keep:
+            found = exif.read_photo(path, photos)
+            noise = cv2.GaussianBlur(rng.integers(0, 256, (found.height, found.width, 3)).astype(np.uint8), (0, 0), 0.9)
+            exif.write_jpeg(path, noise, found.focal_mm, found.focal_35mm, found.make, found.model)
 
 
 def _cover_the_tag(photos: Path) -> None:
