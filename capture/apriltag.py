@@ -401,13 +401,14 @@ def _load(image) -> np.ndarray:
     return np.asarray(image)
 
 
-def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: int, size_m: float,
+def calibrate(images, K: np.ndarray | list[np.ndarray], camera_to_world: list[np.ndarray], tag_id: int, size_m: float,
               min_views: int = 2, max_reprojection_px: float = 3.0, srgb: bool = True) -> TagCalibration:
     """Scale of a reconstruction from tag ``tag_id`` (black square ``size_m``) seen in posed images.
 
     ``images`` are arrays or paths, one per pose in ``camera_to_world`` (the
-    reconstruction's poses, any scale).  Views whose corners reproject worse than
-    ``max_reprojection_px`` after a first triangulation are dropped (a bad pose
+    reconstruction's poses, any scale).  ``K``: one pinhole matrix for every image, or one per image
+    (cameras that differ: their corners are taken into the first one's pixels).  Views whose corners
+    reproject worse than ``max_reprojection_px`` after a first triangulation are dropped (a bad pose
     or detection) as long as ``min_views`` remain.  ``srgb`` as in ``detect``.  Raises ``TagNotFound`` (a data
     outcome, not a mistake) when the tag is seen in fewer than ``min_views`` images.
     """
@@ -419,14 +420,23 @@ def calibrate(images, K: np.ndarray, camera_to_world: list[np.ndarray], tag_id: 
     if not size_m > 0:
         raise UserError(f"{size_m!r} is not allowed; allowed: a tag size > 0 m", field="size_m")
 
+    lenses = [np.asarray(K, dtype=float)] * len(images) if np.ndim(K) == 2 else [np.asarray(k, dtype=float) for k in K]
     indices, observations = [], []
     for index, (image, pose) in enumerate(zip(images, camera_to_world)):
         corners = detect(_load(image), tag_id, srgb).get(tag_id)
         if corners is not None:
             indices.append(index)
-            observations.append((np.asarray(pose, dtype=float), corners))
-    return calibrate_observations(observations, indices, len(images), K, tag_id, size_m, min_views,
+            observations.append((np.asarray(pose, dtype=float), in_pixels_of(lenses[0], lenses[index], corners)))
+    return calibrate_observations(observations, indices, len(images), lenses[0], tag_id, size_m, min_views,
                                   max_reprojection_px)
+
+
+def in_pixels_of(K: np.ndarray, own_K: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """``pixels`` seen through pinhole ``own_K`` where a camera with ``K`` at the same pose sees them (exact)."""
+    if np.array_equal(K, own_K):
+        return pixels
+    rays = np.c_[pixels, np.ones(len(pixels))] @ np.linalg.inv(own_K).T
+    return rays[:, :2] @ K[:2, :2].T + K[:2, 2]
 
 
 def calibrate_observations(observations: list[tuple[np.ndarray, np.ndarray]], indices: list[int], images: int,

@@ -60,7 +60,7 @@ class REBAR_OT_export_labelled_sample(BackgroundOperator, stage="export"):
         out = self.out = out_folder(settings)  # what finished() shows, whatever the field says by then
         spec = read_back.scene_spec(context.scene)
         intrinsics, poses, names = read_back.scene_cameras(context.scene)
-        check_camera_models(settings.mode, intrinsics, names)  # refused here, not in the background run
+        check_camera_models(intrinsics, names)  # refused here, not in the background run
         settings.problems = ""
         job_file = progress_file.parent / "job.json"
         write_text(job_file, json.dumps(scene_export.job(spec, intrinsics, poses, names)))

@@ -35,7 +35,7 @@ def estimate_line(scene) -> str:
     settings = scene.rebar_synth
     try:
         models = [read_back.camera_intrinsics(c, scene) for c in cameras]
-        check_camera_models(settings.export.mode, models, [c.name for c in cameras])
+        check_camera_models(models, [c.name for c in cameras])
     except UserError as exc:
         return f"Error: {exc}"
     sizes = [(k.width, k.height) for k in models]

@@ -186,22 +186,15 @@ def _place_apriltag(spec: dict, options: SampleOptions) -> None:
                             "center_m": [round(v, 6) for v in centre], "yaw_deg": 0.0})
 
 
-def check_camera_models(mode: str, intrinsics: list[cam.Intrinsics], names: list[str] | None = None) -> None:
-    """Each view's camera model is allowed: its size as --resolution's, and one model for sfm-mvs, whose
-    photogrammetry calibrates one camera.  ``names``: the views' camera names, for the message."""
+def check_camera_models(intrinsics: list[cam.Intrinsics], names: list[str] | None = None) -> None:
+    """Each view's camera model is allowed: its size as --resolution's.  Every mode takes cameras that
+    differ (sfm-mvs gives SfM one fixed camera per model, dense stereo each view its own lens and size).
+    ``names``: the views' camera names, for the message."""
     names = [f"'{name}'" for name in names] if names else [f"view {k}" for k in range(len(intrinsics))]
     for name, model in zip(names, intrinsics):
         if not (16 <= model.width <= 8192 and 16 <= model.height <= 8192):
             raise UserError(f"{name} is {model.width}x{model.height}; allowed: 16 to 8192 pixels a side",
                             field="cameras")
-    first_named = {}  # each camera model and the first view that has it
-    for name, model in zip(names, intrinsics):
-        first_named.setdefault(model, name)
-    if mode == "sfm-mvs" and len(first_named) > 1:
-        lenses = ", ".join(f"{name} fx {model.fx:g} px at {model.width}x{model.height}"
-                           for model, name in first_named.items())
-        raise UserError(f"sfm-mvs takes one camera model and the cameras have {len(first_named)} ({lenses}); "
-                        "allowed: mesh or depth, or the same lens and resolution on every camera", field="--mode")
 
 
 def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable[[str], None] | None = None,
@@ -212,7 +205,7 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
     options = options.check()
     if cameras:
         cameras = (cam.per_view(cameras[0], len(cameras[1])), [np.asarray(pose, dtype=float) for pose in cameras[1]])
-        check_camera_models(options.mode, cameras[0])
+        check_camera_models(cameras[0])
     spec = prepare_spec(spec, options, cameras[0] if cameras else None)
     stages = _Stages(progress)
     with staged_folder(out) as stage_dir:
@@ -424,8 +417,8 @@ def _colors_at(images, k, pixels, spec, instance):
 def _photogrammetry_points(spec, options, bars, intrinsics, poses, rendered, truth, capture):
     """SfM + MVS on the renders, in the true frame (see recon/photogrammetry.py); per-stage times join the sample's."""
     markers = [m for m in spec.get("markers", []) if m.get("type") == "apriltag"]
-    result = photogrammetry.reconstruct(  # every view has the first's camera model (check_camera_models)
-        capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics[0], poses,
+    result = photogrammetry.reconstruct(  # each view with its own camera model
+        capture.stage_dir / "images", [Path(name).name for name in capture.names], intrinsics, poses,
         spec["capture"]["sampler"], options.photogrammetry, capture.stage_dir / ".photogrammetry",
         marker=markers[0] if markers else None, true_surface=truth.points,
         progress=capture.progress, seed=spec["seed"])

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import align, dense, sfm
 from ..capture import apriltag
-from ..capture.cameras import Intrinsics
+from ..capture.cameras import Intrinsics, per_view
 from ..common.errors import ReconstructionFailed, TagNotFound, UserError
 
 POSE_SOURCES = ("gt-align", "apriltag", "known")
@@ -64,12 +64,13 @@ class Photogrammetry:
     details: dict
 
 
-def reconstruct(image_dir: Path, names: list[str], intrinsics: Intrinsics, poses: list[np.ndarray], sampler: str,
-                options: PhotogrammetryOptions, workdir: Path, marker: dict | None = None,
+def reconstruct(image_dir: Path, names: list[str], intrinsics: Intrinsics | list[Intrinsics], poses: list[np.ndarray],
+                sampler: str, options: PhotogrammetryOptions, workdir: Path, marker: dict | None = None,
                 true_surface: np.ndarray | None = None, progress: Callable[[str], None] | None = None,
                 seed: int = 0) -> Photogrammetry:
-    """Dense points in the ground-truth frame, or ReconstructionFailed with the reason.  Only the
-    aligned sparse model stays (``workdir``/../sparse); the database and depth maps go."""
+    """Dense points in the ground-truth frame, or ReconstructionFailed with the reason.  ``intrinsics``: one
+    camera model for every view, or one per view (each image at its own size; SfM gets one fixed camera
+    per model).  Only the aligned sparse model stays (``workdir``/../sparse); the database and depth maps go."""
     try:
         return _reconstruct(image_dir, names, intrinsics, poses, sampler, options, workdir, marker, true_surface,
                             progress, seed)
@@ -83,18 +84,20 @@ def _reconstruct(image_dir, names, intrinsics, poses, sampler, options, workdir,
     seconds = details["seconds"]
     tell = progress or (lambda what: None)
     true_poses = dict(zip(names, poses))
+    lenses = dict(zip(names, per_view(intrinsics, len(names))))
+    cameras = sfm.CameraGroup.pinholes(names, [lenses[name] for name in names])
     sfm_options = sfm.SfmOptions(options.sfm.matcher, options.sfm.mapper, options.sfm.max_features, seed)
     tell("structure from motion")
     if options.pose_source == "known":
-        result = sfm.triangulate_known(image_dir, names, intrinsics, poses, workdir / "sfm", sfm_options)
+        result = sfm.triangulate_known(image_dir, names, cameras, poses, workdir / "sfm", sfm_options)
     else:
-        result = sfm.run_sfm(image_dir, names, intrinsics, workdir / "sfm", sampler, sfm_options,
+        result = sfm.run_sfm(image_dir, names, cameras, workdir / "sfm", sampler, sfm_options,
                              centres=np.array([true_poses[name][:3, 3] for name in names]))
     details["sfm"] = result.to_dict()
     seconds.update(result.seconds)
     _check_registration(result, options, details)
     start = time.perf_counter()
-    matrix = _pose_source_alignment(result.reconstruction, options, true_poses, image_dir, intrinsics, marker,
+    matrix = _pose_source_alignment(result.reconstruction, options, true_poses, image_dir, lenses, marker,
                                     details)
     align.apply(result.reconstruction, matrix)
     seconds["alignment"] = round(time.perf_counter() - start, 3)
@@ -127,11 +130,11 @@ def _check_registration(result: sfm.SfmResult, options: PhotogrammetryOptions, d
             f"fewer than --min-registered {options.min_registered:g}", details)
 
 
-def _pose_source_alignment(reconstruction, options, true_poses, image_dir, intrinsics, marker, details):
+def _pose_source_alignment(reconstruction, options, true_poses, image_dir, lenses, marker, details):
     if options.pose_source == "known":
         return np.hstack([np.eye(3), np.zeros((3, 1))])
     truth = align.align_to_cameras(reconstruction, true_poses)
-    tag = _apriltag_alignment(reconstruction, image_dir, intrinsics, marker, truth, details) if marker else None
+    tag = _apriltag_alignment(reconstruction, image_dir, lenses, marker, truth, details) if marker else None
     if options.pose_source == "apriltag":
         if tag is None:
             reason = details.get("apriltag", {}).get("error", "needs an AprilTag in the spec (markers)")
@@ -150,12 +153,14 @@ def _pose_source_alignment(reconstruction, options, true_poses, image_dir, intri
     return matrix
 
 
-def _apriltag_alignment(reconstruction, image_dir, intrinsics, marker, truth, details) -> np.ndarray | None:
+def _apriltag_alignment(reconstruction, image_dir, lenses, marker, truth, details) -> np.ndarray | None:
     """The similarity the tag alone gives (None, with the reason recorded, when it cannot); with a
-    camera-centre alignment at hand, the tag's scale error against it is recorded as well."""
+    camera-centre alignment at hand, the tag's scale error against it is recorded as well.  ``lenses``:
+    each image's true camera model, by name."""
     views = dense.registered_views(reconstruction)
     try:
-        calibration = apriltag.calibrate([image_dir / name for name, _, _ in views], intrinsics.matrix,
+        calibration = apriltag.calibrate([image_dir / name for name, _, _ in views],
+                                         [lenses[name].matrix for name, _, _ in views],
                                          [pose for _, _, pose in views], marker["id"], marker["size_m"])
     except TagNotFound as error:
         details["apriltag"] = {"error": str(error)}

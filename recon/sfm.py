@@ -99,6 +99,15 @@ class CameraGroup:
     def pinhole(cls, names, intrinsics: Intrinsics) -> "CameraGroup":
         return cls(tuple(names), "PINHOLE", (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy), False)
 
+    @classmethod
+    def pinholes(cls, names, intrinsics: list[Intrinsics]) -> list["CameraGroup"]:
+        """One fixed pinhole group per camera model among the views (``intrinsics``: one per name), in the
+        order the models first appear: renders of cameras that differ in lens or resolution."""
+        by_model: dict = {}
+        for name, model in zip(names, intrinsics):
+            by_model.setdefault(model, []).append(name)
+        return [cls.pinhole(group, model) for model, group in by_model.items()]
+
     def check(self) -> "CameraGroup":
         if self.model not in CAMERA_MODELS:
             raise UserError(f"{self.model!r} is not a camera model; allowed: {', '.join(CAMERA_MODELS)}",
@@ -255,19 +264,20 @@ def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions, ref
     return cancellable(pycolmap.incremental_mapping, database, image_dir, sparse, options=pipeline)
 
 
-def triangulate_known(image_dir: Path, names: list[str], intrinsics: Intrinsics, camera_to_world: list[np.ndarray],
+def triangulate_known(image_dir: Path, names: list[str], cameras, camera_to_world: list[np.ndarray],
                       workdir: Path, options: SfmOptions) -> SfmResult:
-    """Features and exhaustive matching, then points triangulated with the exact poses (no pose estimation)."""
+    """Features and exhaustive matching, then points triangulated with the exact poses (no pose estimation).
+    ``cameras``: an Intrinsics for all images, or CameraGroups (as run_sfm's)."""
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     workdir.mkdir(parents=True, exist_ok=True)
     database = workdir / "database.db"
     seconds: dict = {}
     matcher = choose_matcher(options.matcher, len(names), "orbit")
-    extract_and_match(database, image_dir, names, intrinsics, matcher, options,
+    extract_and_match(database, image_dir, names, cameras, matcher, options,
                       np.array([pose[:3, 3] for pose in camera_to_world]), seconds)
     start = time.perf_counter()
-    known = _known_reconstruction(database, names, intrinsics, camera_to_world)
+    known = _known_reconstruction(database, names, camera_to_world)
     out = workdir / "sparse"
     out.mkdir(exist_ok=True)
     rec = cancellable(pycolmap.triangulate_points, known, database, image_dir, out)
@@ -276,21 +286,22 @@ def triangulate_known(image_dir: Path, names: list[str], intrinsics: Intrinsics,
                      "cuda" if pycolmap.has_cuda else "cpu", seconds)
 
 
-def _known_reconstruction(database: Path, names: list[str], intrinsics: Intrinsics, camera_to_world) -> object:
-    """A model with the database's camera and image ids and the exact poses, without points."""
+def _known_reconstruction(database: Path, names: list[str], camera_to_world) -> object:
+    """A model with the database's cameras (one per camera group) and image ids and the exact poses, without points."""
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     db = pycolmap.Database.open(database)
     try:
         images = {image.name: image for image in db.read_all_images()}
-        camera = db.read_camera(images[names[0]].camera_id)
+        cameras = {camera.camera_id: camera for camera in db.read_all_cameras()}
     finally:
         db.close()
     rec = pycolmap.Reconstruction()
-    rec.add_camera_with_trivial_rig(camera)
+    for camera_id in sorted({images[name].camera_id for name in names}):
+        rec.add_camera_with_trivial_rig(cameras[camera_id])
     for name, pose in zip(names, camera_to_world):
         world_to_camera = np.linalg.inv(pose)
-        image = pycolmap.Image(name=name, camera_id=camera.camera_id, image_id=images[name].image_id)
+        image = pycolmap.Image(name=name, camera_id=images[name].camera_id, image_id=images[name].image_id)
         rec.add_image_with_trivial_frame(image, pycolmap.Rigid3d(world_to_camera[:3, :4]))
     return rec
 

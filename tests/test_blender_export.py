@@ -5,7 +5,6 @@ events), the labelled cloud in the viewport; and the same export from a script o
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -294,18 +293,17 @@ def test_export_in_depth_mode_renders_each_camera_with_its_own_lens_and_resoluti
     assert set(np.unique(points["instance"])) - {0} <= spec_ids(bpy)
 
 
-def test_sfm_mvs_refuses_cameras_that_differ_in_one_line(ui, tmp_path):
+def test_sfm_mvs_takes_cameras_that_differ_in_the_estimate_and_the_export_check(ui):
+    """SfM + MVS gives each camera model its own SfM camera and each view its own dense stereo
+    (tests/test_sfm_mvs_mixed_cameras.py runs it): the panel estimates it as the other modes."""
     bpy = ui
     from rebar_synth.panels.export import estimate_line
+    from rebar_synth.pipeline.sample import check_camera_models
+    from rebar_synth.scene import read_back
 
     mixed_cameras(bpy)
-    settings = bpy.context.scene.rebar_synth.export
-    settings.mode, settings.out_dir = "sfm-mvs", str(tmp_path / "sample")
-    refusal = (r"--mode: sfm-mvs takes one camera model and the cameras have 2 \('View 0000' fx [\d.]+ px at 64x48, "
-               r"'View 0001' fx 177\.778 px at 160x120\); allowed: mesh or depth")
-    with pytest.raises(RuntimeError, match=refusal):
-        bpy.ops.rebar_synth.export_labelled_sample()
-    assert not (tmp_path / "sample").exists()
-    assert re.match("Error: " + refusal, estimate_line(bpy.context.scene))
-    settings.mode = "depth"
+    bpy.context.scene.rebar_synth.export.mode = "sfm-mvs"
     assert estimate_line(bpy.context.scene).startswith("2 views at 64x48 and 160x120: about ")
+    intrinsics, _, names = read_back.scene_cameras(bpy.context.scene)
+    assert len(set(intrinsics)) == 2
+    check_camera_models(intrinsics, names)  # what the export checks before its background run

@@ -114,9 +114,8 @@ def test_the_export_estimate_comes_from_the_measured_per_view_costs(ui):
     assert estimate_line(bpy.context.scene).startswith("48 views at 320x240: about 101 s")
     bpy.data.objects["View 0007"].hide_render = True  # disabled in renders: no view
     assert estimate_line(bpy.context.scene).startswith("47 views at 320x240")
-    bpy.data.objects["View 0008"].data.lens = 30.0  # sfm-mvs calibrates one camera model
-    assert estimate_line(bpy.context.scene).startswith("Error: --mode: sfm-mvs takes one camera model and the "
-                                                       "cameras have 2 ('View 0000' fx ")
+    bpy.data.objects["View 0008"].data.lens = 30.0  # a camera of its own: sfm-mvs takes it as well
+    assert estimate_line(bpy.context.scene).startswith("47 views at 320x240: about 99 s")
     bpy.context.scene.rebar_synth.export.mode = "depth"  # each camera with its own lens and resolution
     bpy.data.objects["View 0009"]["rebar_resolution"] = (640, 480)
     assert estimate_line(bpy.context.scene).startswith("47 views at 320x240 and 640x480: about ")
