@@ -450,10 +450,6 @@ def _dense(rec, images: Path, work: Path, options: PhotoScanOptions, details: di
     """Dense points and colours; photographs larger than --max-image-size are downscaled first."""
     source, model = _downscaled(rec, images, work / "dense_images", options.max_image_size)
     backend = dense.choose_backend(options.dense_backend)
-    if backend == "cpu" and len(model.cameras) > 1:
-        details.setdefault("warnings", []).append(
-            f"{len(model.cameras)} cameras: the CPU dense backend takes the first camera's intrinsics for every "
-            "view (recon/dense.py), so the other cameras' depth is approximate; --dense-backend cuda has none of this")
     workspace = dense.make_workspace(model, source, work / "dense")
     fused = dense.reconstruct(workspace, backend, progress=lambda k, n: tell(f"dense {k}/{n}"))
     details["dense"] = fused.to_dict()
