@@ -113,10 +113,23 @@ def test_pose_source_known_triangulates_with_the_exact_poses(tmp_path):
     assert result.returncode == 0, result.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["photogrammetry"]["sfm"]["mapper"] == "known poses"
+    assert metrics["photogrammetry"]["sfm"]["matcher"] == "spatial"  # the exact positions pair the views
     # measured 3,192 sparse points, precision 0.93, completeness 0.81
     assert metrics["photogrammetry"]["sfm"]["sparse_points"] > 2700
     assert metrics["quality"]["precision"] == pytest.approx(0.93, abs=0.03), metrics["quality"]
     assert metrics["quality"]["completeness"] == pytest.approx(0.81, abs=0.06), metrics["quality"]
+
+
+def test_auto_matching_follows_the_capture():
+    from rebar_synth.recon.sfm import choose_matcher
+
+    assert choose_matcher("auto", 48, "walk") == "sequential"
+    assert choose_matcher("auto", 48, "lanes") == "spatial"  # a lane's neighbour can be the capture's last frame
+    assert choose_matcher("auto", 48, "lanes", has_priors=False) == "exhaustive"
+    assert choose_matcher("auto", 48, "orbit") == "exhaustive"
+    assert choose_matcher("auto", 400, "orbit", has_priors=False) == "exhaustive"
+    assert choose_matcher("auto", 400, "time") == "sequential"
+    assert choose_matcher("exhaustive", 48, "lanes") == "exhaustive"
 
 
 def test_a_capture_sfm_cannot_register_fails_with_its_reason_and_no_labelled_file(tmp_path):
