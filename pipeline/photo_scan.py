@@ -328,11 +328,7 @@ def _undistort(camera, corners: np.ndarray) -> np.ndarray:
 
 def _in_common_pixels(views: list, K: np.ndarray) -> list:
     """Views of several cameras expressed in the first one's pinhole pixels (triangulation takes one K)."""
-    out = []
-    for name, own, pose, corners in views:
-        rays = np.c_[corners, np.ones(len(corners))] @ np.linalg.inv(own).T
-        out.append((name, K, pose, rays[:, :2] @ K[:2, :2].T + K[:2, 2]))
-    return out
+    return [(name, K, pose, apriltag.in_pixels_of(K, own, corners)) for name, own, pose, corners in views]
 
 
 def _frame_from_tags(calibrations: dict, details: dict) -> np.ndarray:

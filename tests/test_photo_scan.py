@@ -258,3 +258,14 @@ def test_a_scan_needs_a_scale_and_a_bad_option_names_its_flag(site, tmp_path):
                           (["--images", str(tmp_path), "--apriltag-mm", "80"], "holds no photographs")):
         result = run_cli("reconstruct", *args, "--out", str(tmp_path / "scan"))
         assert result.returncode == 2 and result.stderr.count("\n") == 1 and message in result.stderr, result.stderr
+
+
+def test_a_scale_points_file_that_is_not_two_clicked_points_names_its_flag(tmp_path):
+    one_point = {"distance_mm": 500, "points": [{"IMG_0001.jpg": [10, 20], "IMG_0002.jpg": [30, 40]}]}
+    (tmp_path / "one.json").write_text(json.dumps(one_point))
+    for path, message in ((tmp_path / "none.json", "is not readable as JSON"),
+                          (tmp_path / "one.json", "is not allowed; allowed: a .json file")):
+        result = run_cli("reconstruct", "--images", str(tmp_path), "--out", str(tmp_path / "scan"), "--scale-points",
+                         str(path))
+        assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+        assert result.stderr.startswith("error: --scale-points: ") and message in result.stderr, result.stderr
