@@ -139,6 +139,8 @@ def _finish(storage: Storage, seeds: list[int], failures: dict[int, str], split:
             if marker is None or marker["status"] != "ok":
                 continue
             for file in INDEX_SAMPLE_FILES:
+                if file == "points.ply" and "oneformer3d" in marker:
+                    continue  # its training files are in the dataset already
                 if file == "metrics.json" or file in marker["files"]:
                     storage.fetch(f"{SAMPLES}/{sample_name(s)}/{file}", local)
         document = _write_index(local, seeds, markers, failures, split, seed, sample_args)
@@ -167,7 +169,7 @@ def _write_index(out: Path, seeds: list[int], markers: dict[str, dict], failures
         samples.append(entry)
     splits = {name: [sample_name(s) for s in ok if split_of[s] == name] for name in ("train", "val")}
     software = _sample_software(out, ok) or software_versions()
-    _write_oneformer3d(out, ok, splits)
+    _write_oneformer3d(out, ok, splits, markers)
     _write_coco(out, splits, software["rebar_synth"])
     document = {
         "schema": SCHEMA, "version": 1, "sample_arguments": sample_args, "first_seed": seed, "count": len(seeds),
@@ -197,12 +199,16 @@ def _sample_software(out: Path, ok: list[int]) -> dict | None:
     return None
 
 
-def _write_oneformer3d(out: Path, ok: list[int], splits: dict[str, list[str]]) -> None:
+def _write_oneformer3d(out: Path, ok: list[int], splits: dict[str, list[str]], markers: dict[str, dict]) -> None:
+    """The infos from the markers' entries (the workers wrote each sample's files); a sample marked by
+    an earlier version, without one, is converted here."""
     for sub in oneformer3d.FOLDERS:
         (out / sub).mkdir(exist_ok=True)
-    entries = {sample_name(s): oneformer3d.write_sample(out, sample_name(s),
-                                                        ply.read(out / "samples" / sample_name(s) / "points.ply"))
-               for s in ok}
+    entries = {}
+    for s in ok:
+        name = sample_name(s)
+        entry = markers.get(name, {}).get("oneformer3d")
+        entries[name] = entry or oneformer3d.write_sample(out, name, ply.read(out / SAMPLES / name / "points.ply"))
     for split_name, names in splits.items():
         oneformer3d.write_infos(out / f"rebar_infos_{split_name}.pkl", [entries[name] for name in names])
 

@@ -188,15 +188,15 @@ def start_cluster(options: ExecutorOptions):
     if options.cluster == "ssh":
         import warnings
 
-        import dask
         from distributed import SSHCluster
 
-        # SSHCluster reads the scheduler's and workers' addresses from their INFO log lines, and the
-        # nodes take this process's Dask config: they must log at INFO, however quiet this client is.
         warnings.filterwarnings("ignore", message="DSA is deprecated")  # asyncssh's import; nothing a user can act on
-        with dask.config.set({"logging.distributed": "info"}):
-            return SSHCluster(list(config.hosts), worker_options=worker | {"n_workers": config.workers or 1},
-                              scheduler_options={"dashboard_address": ":8787"}, remote_python=config.python)
+        # SSHCluster reads the scheduler's and workers' addresses from their INFO log lines: a node that
+        # logs less (this client's quiet setting, which the nodes inherit, or their own Dask config)
+        # would leave it waiting for ever.  The variable outranks both.
+        python = f"env DASK_LOGGING__DISTRIBUTED=info {config.python or sys.executable}"
+        return SSHCluster(list(config.hosts), worker_options=worker | {"n_workers": config.workers or 1},
+                          scheduler_options={"dashboard_address": ":8787"}, remote_python=python)
     cluster = slurm_cluster(config)
     # Adaptive at a fixed size: a job whose allocation ends is replaced (a plain scale() leaves it gone).
     cluster.adapt(minimum_jobs=config.workers or 1, maximum_jobs=config.workers or 1)

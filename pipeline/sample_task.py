@@ -12,6 +12,7 @@ import json
 import shutil
 from dataclasses import dataclass
 
+from ..formats import oneformer3d, ply
 from .markers import marker_document
 from .runner import EXIT_RECONSTRUCTION_FAILED, run_process, worker_command
 from .storage import Storage
@@ -53,6 +54,8 @@ def make_sample(task: SampleTask) -> Outcome:
         if done.returncode not in (0, EXIT_RECONSTRUCTION_FAILED) or not (made / "metrics.json").is_file():
             return Outcome(task.seed, "error", done.error)
         marker = marker_document(task.name, task.seed, made)
+        if (made / "points.ply").is_file():
+            marker["oneformer3d"] = _training_files(made, staging / "oneformer3d", task)
         task.storage.put_sample(made, task.name)
         task.storage.write_marker(task.name, marker)
         return Outcome(task.seed, marker["status"], marker.get("reason"))
@@ -62,3 +65,15 @@ def make_sample(task: SampleTask) -> Outcome:
 
 def read_metrics(folder) -> dict:
     return json.loads((folder / "metrics.json").read_text(encoding="utf-8"))
+
+
+def _training_files(made, into, task: SampleTask) -> dict:
+    """The sample's OneFormer3D files, made here on the worker and put in the dataset beside the others'
+    (``points/<name>.bin``, ...): reading a sample's points is the costly part of the index, and a
+    client doing it for every sample would be the run's serial bottleneck.  Returns its infos entry."""
+    for folder in oneformer3d.FOLDERS:
+        (into / folder).mkdir(parents=True, exist_ok=True)
+    entry = oneformer3d.write_sample(into, task.name, ply.read(made / "points.ply"))
+    for folder in oneformer3d.FOLDERS:
+        task.storage.put_file(into / folder / f"{task.name}.bin", f"{folder}/{task.name}.bin")
+    return entry

@@ -21,6 +21,7 @@ import uuid
 from pathlib import Path
 
 from ..common.errors import UserError
+from ..formats import oneformer3d
 from ..formats.staged import write_text
 from .markers import MARKERS, marker_name
 
@@ -88,19 +89,24 @@ class Storage:
 
     def remove_incomplete(self, names: list[str]) -> None:
         """Remove what a killed run left of the samples about to be made: staging folders and
-        sample folders without a marker (a rerun makes them again, whole)."""
+        sample folders and training files without a marker (a rerun makes them again, whole)."""
+        leftovers = [f"{SAMPLES}/{name}" for name in names]
+        leftovers += [f"{folder}/{name}.bin" for name in names for folder in oneformer3d.FOLDERS]
         if self.folder is not None:
-            samples = self.folder / SAMPLES
-            for stale in samples.glob(".*.partial-*"):
+            for stale in (self.folder / SAMPLES).glob(".*.partial-*"):
                 shutil.rmtree(stale, ignore_errors=True)
-            for name in names:
-                shutil.rmtree(samples / name, ignore_errors=True)
+            for relative in leftovers:
+                path = self.folder / relative
+                if path.is_dir():
+                    shutil.rmtree(path)
+                else:
+                    path.unlink(missing_ok=True)
             return
         for stale in self.fs.glob(self._url(f"{SAMPLES}/.*.partial-*")):
             self.fs.rm(stale, recursive=True)
-        for name in names:
-            if self.fs.exists(self._url(f"{SAMPLES}/{name}")):
-                self.fs.rm(self._url(f"{SAMPLES}/{name}"), recursive=True)
+        for relative in leftovers:
+            if self.fs.exists(self._url(relative)):
+                self.fs.rm(self._url(relative), recursive=True)
 
     # ---------------------------------------------------------------- one sample, on a worker
 
@@ -128,6 +134,15 @@ class Storage:
         if self.fs.exists(final):
             self.fs.rm(final, recursive=True)
         self.fs.mv(partial, final, recursive=True)
+
+    def put_file(self, made: Path, relative: str) -> None:
+        """One file a sample made, into the dataset at ``relative``, whole (before its marker)."""
+        if self.folder is not None:
+            (self.folder / relative).parent.mkdir(parents=True, exist_ok=True)
+            os.replace(made, self.folder / relative)
+            return
+        self.fs.makedirs(self._url(relative).rsplit("/", 1)[0], exist_ok=True)
+        self.fs.put_file(str(made), self._url(relative))
 
     def write_marker(self, name: str, document: dict) -> None:
         text = json.dumps(document, indent=1, sort_keys=True) + "\n"

@@ -232,9 +232,10 @@ def ssh_hosts(tmp_path):
     host_key.write_private_key(str(tmp_path / "host_key"))
     client_key.write_private_key(str(home / ".ssh" / "id_ed25519"))
     client_key.write_public_key(str(tmp_path / "authorized_keys"))
+    quiet_node = dict(os.environ, DASK_LOGGING__DISTRIBUTED="warning")  # SSHCluster must still find its nodes
     server = subprocess.Popen([sys.executable, "-W", "ignore", str(Path(__file__).parent / "ssh_host.py"),
                                str(tmp_path / "host_key"), str(tmp_path / "authorized_keys")],
-                              stdout=subprocess.PIPE, text=True)
+                              stdout=subprocess.PIPE, text=True, env=quiet_node)
     try:
         port = int(server.stdout.readline())
         (home / ".ssh" / "known_hosts").write_text(f"[127.0.0.1]:{port} {host_key.export_public_key().decode()}")
