@@ -53,7 +53,7 @@ class REBAR_OT_export_labelled_sample(BackgroundOperator, stage="export"):
 
     def command(self, context, progress_file: Path) -> list[str]:
         from ..pipeline import scene_export  # pulls in scipy and cv2: imported on use
-        from ..pipeline.sample import check_camera_models
+        from ..pipeline.capture_plan import check_camera_models
         from ..scene import read_back
 
         settings = context.scene.rebar_synth.export

@@ -25,7 +25,7 @@ def estimate_line(scene) -> str:
     """The export's expected time from the measured per-view costs, for the scene's cameras at the
     resolution the export renders them (their own), or why they cannot be exported."""
     from ..common.errors import UserError
-    from ..pipeline.sample import check_camera_models
+    from ..pipeline.capture_plan import check_camera_models
     from ..pipeline.scene_export import MEASURED_AT_COMMIT, estimated_seconds_of_views
     from ..scene import read_back
 

@@ -298,7 +298,7 @@ def test_sfm_mvs_takes_cameras_that_differ_in_the_estimate_and_the_export_check(
     (tests/test_sfm_mvs_mixed_cameras.py runs it): the panel estimates it as the other modes."""
     bpy = ui
     from rebar_synth.panels.export import estimate_line
-    from rebar_synth.pipeline.sample import check_camera_models
+    from rebar_synth.pipeline.capture_plan import check_camera_models
     from rebar_synth.scene import read_back
 
     mixed_cameras(bpy)

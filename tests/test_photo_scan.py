@@ -27,7 +27,7 @@ from rebar_synth.cli.parser import parse_params
 from rebar_synth.formats import exif
 from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
-from rebar_synth.pipeline.sample import APRILTAG_GAP_M, APRILTAG_LIFT_M
+from rebar_synth.pipeline.capture_plan import APRILTAG_GAP_M, APRILTAG_LIFT_M
 from rebar_synth.pipeline.sample_photos import photo_name, scan_errors, write_photos
 
 SLAB = ["bars_x=4", "bars_y=4", "chairs=false", "spacing_x_m=0.12", "spacing_y_m=0.12"]

@@ -15,7 +15,8 @@ from rebar_synth.capture import cameras as cam
 from rebar_synth.formats import ply
 from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
-from rebar_synth.pipeline.sample import SampleOptions, capture_settings, run_sample
+from rebar_synth.pipeline.capture_plan import capture_settings
+from rebar_synth.pipeline.sample import SampleOptions, run_sample
 from rebar_synth.recon import dense
 from rebar_synth.recon.photogrammetry import PhotogrammetryOptions
 from rebar_synth.truth.ground_truth import BarDistance

@@ -112,7 +112,8 @@ def test_the_automatic_level_never_models_sub_pixel_ribs_and_never_drops_three_p
 @pytest.mark.parametrize("gsd_mm, expected", [(None, "draft"), (0.1, "standard")])
 def test_the_automatic_render_preset_follows_the_level_of_detail(gsd_mm, expected):
     from rebar_synth.model import layouts
-    from rebar_synth.pipeline.sample import SampleOptions, prepare_spec
+    from rebar_synth.pipeline.capture_plan import prepare_spec
+    from rebar_synth.pipeline.sample import SampleOptions
 
     spec = layouts.make_spec("slab", 0, {"bars_x": 3, "bars_y": 3})
     prepared = prepare_spec(spec, SampleOptions(views=8, resolution=(320, 240), gsd_mm=gsd_mm).check())
