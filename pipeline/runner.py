@@ -41,12 +41,13 @@ class Finished:
     error: str
 
 
-def run_process(command: list[str], timeout: float | None = None) -> Finished:
+def run_process(command: list[str], timeout: float | None = None, env: dict | None = None) -> Finished:
     """Run ``command`` with progress bars off; a process past ``timeout`` seconds is stopped and
     reported as such.  The process is listed while it runs (``stop_running``), and on Linux it
-    dies with the thread that started it: a Dask worker killed mid-sample leaves no Blender behind."""
+    dies with the thread that started it: a Dask worker killed mid-sample leaves no Blender behind.
+    ``env``: the process's environment (default: this one's)."""
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               env=dict(os.environ, TQDM_DISABLE="1"), preexec_fn=_die_with_parent())
+                               env=dict(env or os.environ, TQDM_DISABLE="1"), preexec_fn=_die_with_parent())
     with _LOCK:
         _RUNNING.add(process)
     try:

@@ -9,6 +9,7 @@ sample's doing raises (the dataset's storage unreachable), so that the executor 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from dataclasses import dataclass
 
@@ -45,12 +46,30 @@ def task_key(task: SampleTask) -> str:
     return f"sample-{task.name}"
 
 
+def sample_environment() -> dict:
+    """This process's environment for a sample process, less the one-thread caps a Dask worker's nanny
+    sets for its own tasks (``distributed.nanny.pre-spawn-environ``): a sample is a process of its own
+    with the cores its task was given, as under the local pool (with them, one Dask worker made samples
+    a quarter slower than one local worker)."""
+    environment = dict(os.environ)
+    try:
+        import dask
+        from distributed import get_worker
+
+        get_worker()  # raises ValueError outside a Dask task
+    except (ImportError, ValueError):
+        return environment
+    caps = {name: str(value) for name, value in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+            if name.endswith("_NUM_THREADS")}
+    return {name: value for name, value in environment.items() if caps.get(name) != value}
+
+
 def make_sample(task: SampleTask) -> Outcome:
     staging = task.storage.staging_folder(task.name)
     try:
         made = staging / task.name
         done = run_process([*worker_command(), "sample", *task.arguments, "--seed", str(task.seed),
-                            "--out", str(made)], task.timeout_s)
+                            "--out", str(made)], task.timeout_s, sample_environment())
         if done.returncode not in (0, EXIT_RECONSTRUCTION_FAILED) or not (made / "metrics.json").is_file():
             return Outcome(task.seed, "error", done.error)
         marker = marker_document(task.name, task.seed, made)

@@ -258,3 +258,16 @@ def test_an_ssh_cluster_of_two_hosts_makes_the_same_dataset(serial, ssh_hosts, t
     assert result.returncode == 0, result.stderr[-3000:]
     assert "workers now, dashboard http" in result.stderr, result.stderr[-2000:]
     assert _data_files(out) == _data_files(serial)
+
+
+def _worker_threads_cap():
+    return os.environ.get("OMP_NUM_THREADS")
+
+
+def test_a_sample_process_on_a_dask_worker_is_not_held_to_one_thread(cluster):
+    """The nanny caps its worker's own threads at one; the sample process it starts gets its cores."""
+    from rebar_synth.pipeline.sample_task import sample_environment
+
+    _, client = cluster
+    assert client.submit(_worker_threads_cap, pure=False).result() == "1"
+    assert "OMP_NUM_THREADS" not in client.submit(sample_environment, pure=False).result()
