@@ -47,10 +47,10 @@ def task_key(task: SampleTask) -> str:
 
 
 def sample_environment() -> dict:
-    """This process's environment for a sample process, less the one-thread caps a Dask worker's nanny
-    sets for its own tasks (``distributed.nanny.pre-spawn-environ``): a sample is a process of its own
-    with the cores its task was given, as under the local pool (with them, one Dask worker made samples
-    a quarter slower than one local worker)."""
+    """This process's environment for a sample process, less what a Dask worker's nanny sets for the
+    worker's own tasks (``distributed.nanny.pre-spawn-environ``: one thread for OpenMP, MKL and OpenBLAS,
+    and glibc returning freed memory to the kernel at once).  A sample is a process of its own, with the
+    cores its task was given, as under the local pool."""
     environment = dict(os.environ)
     try:
         import dask
@@ -59,9 +59,8 @@ def sample_environment() -> dict:
         get_worker()  # raises ValueError outside a Dask task
     except (ImportError, ValueError):
         return environment
-    caps = {name: str(value) for name, value in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
-            if name.endswith("_NUM_THREADS")}
-    return {name: value for name, value in environment.items() if caps.get(name) != value}
+    nanny = {name: str(value) for name, value in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()}
+    return {name: value for name, value in environment.items() if nanny.get(name) != value}
 
 
 def make_sample(task: SampleTask) -> Outcome:

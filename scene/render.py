@@ -208,7 +208,9 @@ def _render_each(scene, cameras, folder: Path, suffix: str, progress, start: int
     try:
         for k, camera in enumerate(cameras):
             scene.camera = camera
-            scene.render.resolution_x, scene.render.resolution_y = (int(v) for v in camera.get(RESOLUTION, scene_size))
+            size = tuple(int(v) for v in camera.get(RESOLUTION, scene_size))
+            if size != (scene.render.resolution_x, scene.render.resolution_y):  # a one-camera capture renders as before
+                scene.render.resolution_x, scene.render.resolution_y = size
             path = folder / f"{start + k:04d}{suffix}"
             scene.render.filepath = str(path)
             bpy.ops.render.render(write_still=True)
@@ -216,7 +218,8 @@ def _render_each(scene, cameras, folder: Path, suffix: str, progress, start: int
             if progress:
                 progress(k + 1)
     finally:
-        scene.render.resolution_x, scene.render.resolution_y = scene_size
+        if scene_size != (scene.render.resolution_x, scene.render.resolution_y):
+            scene.render.resolution_x, scene.render.resolution_y = scene_size
     return paths
 
 

@@ -265,9 +265,11 @@ def _worker_threads_cap():
 
 
 def test_a_sample_process_on_a_dask_worker_is_not_held_to_one_thread(cluster):
-    """The nanny caps its worker's own threads at one; the sample process it starts gets its cores."""
+    """The nanny caps its worker's own threads at one and trims its memory at once; the sample process
+    it starts is left as the local pool leaves it."""
     from rebar_synth.pipeline.sample_task import sample_environment
 
     _, client = cluster
     assert client.submit(_worker_threads_cap, pure=False).result() == "1"
-    assert "OMP_NUM_THREADS" not in client.submit(sample_environment, pure=False).result()
+    environment = client.submit(sample_environment, pure=False).result()
+    assert "OMP_NUM_THREADS" not in environment and "MALLOC_TRIM_THRESHOLD_" not in environment
