@@ -306,6 +306,35 @@ def _lanes(structure: Structure, settings: CaptureSettings, rng, count: int):
 _SAMPLE = {"orbit": _orbit, "hemisphere": _hemisphere, "walk": _walk, "lanes": _lanes}
 
 
+def views_to_cover(structure: Structure, intrinsics: Intrinsics, settings: CaptureSettings) -> dict | None:
+    """How many views this sampler takes to go all round (walk) or all across (lanes) this structure,
+    and how much of that the requested views cover: what a person needs to be told before walking a
+    site-size slab with too few photographs.  None for samplers that spread any count over the whole."""
+    distance = float(np.mean(settings.distance_m))
+    if settings.sampler == "walk":
+        half = structure.size[:2] / 2
+        standoff = distance if structure.is_tall else distance * math.cos(math.radians(45))
+        a, b = half + standoff
+        loop_m = math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
+        needed = math.ceil(loop_m / settings.step_m)
+        what = f"the {loop_m:.1f} m walk round it at a frame every {settings.step_m * 1000:.0f} mm"
+    elif settings.sampler == "lanes":
+        axis = 0 if structure.size[0] >= structure.size[1] else 1
+        along, across = structure.size[axis], structure.size[1 - axis]
+        spacing = 2 * distance * math.tan(math.radians(LANE_ANGLE_DEG) / 2)
+        footprint_across = distance * intrinsics.width / intrinsics.fx  # the image's width on the mat
+        lanes = max(1, math.ceil(across / (LANE_OVERLAP * footprint_across)))
+        needed = lanes * (math.floor(along / spacing) + 1)
+        what = f"{lanes} lane{'s' if lanes > 1 else ''} across it, each point of the mat in two"
+    else:
+        return None
+    return {"views": settings.views, "views_to_cover": needed, "covered_share": round(min(1.0, settings.views / needed), 3),
+            "what": what}
+
+
+LANE_OVERLAP = 0.5  # lanes half an image width apart: every point of the mat in two lanes' views
+
+
 @dataclass
 class Check:
     clearance_m: float

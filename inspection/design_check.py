@@ -53,6 +53,8 @@ IN_FRAME_M = 0.005
 MIN_DIAMETER_VOTE_SHARE = 0.6
 SEEN_REACH_M = 0.05  # a design bar counts as in view where scan points lie this close to its centreline
 MIN_SEEN_SHARE = 0.5  # of its stations: below, a bar with no line is "not seen", not "missing"
+STEEL_REACH_M = 0.003  # past a bar's radius: scan points this close to its centreline are steel where it is
+UNRESOLVED_STEEL_SHARE = 0.7  # of its stations: a bar with no line but steel along it is there, unresolved
 TOLERANCE_FLAGS = {"spacing_mm": "--spacing-tolerance-mm", "spacing_ratio": "--spacing-tolerance-ratio",
                    "tie_share_of_member": "--tie-tolerance-share", "match_distance_m": "tolerances.match_distance_m"}
 
@@ -207,7 +209,9 @@ def _best_registration(rebar: np.ndarray, models, search: bool = True) -> tuple[
     finely."""
     surface = _design_surface(models)
     tree = cKDTree(surface)
-    coarse_surface = surface[::COARSE_SURFACE_STEP]  # the coarse starts need the shape, not every sample
+    # The coarse starts need the shape, not every sample; and a point far off a dense surface costs its
+    # query every sample within that distance (a site slab's search took most of a minute).
+    coarse_surface = surface[::max(COARSE_SURFACE_STEP, len(surface) // MAX_COARSE_SAMPLES)]
     coarse_tree = cKDTree(coarse_surface)
     rng = np.random.default_rng(0)
     probe = rebar[rng.choice(len(rebar), min(len(rebar), 4000), replace=False)]
@@ -229,6 +233,7 @@ def _best_registration(rebar: np.ndarray, models, search: bool = True) -> tuple[
 
 
 COARSE_SURFACE_STEP = 4
+MAX_COARSE_SAMPLES = 40_000
 MAX_SURFACE_SAMPLES = 600_000  # the design's surface for ICP: dense on small members, bounded on site slabs
 
 
@@ -382,28 +387,36 @@ def same_size(a: str, b: str) -> bool:
     return sa is not None and sb is not None and abs(sa.diameter_mm - sb.diameter_mm) < SAME_SIZE_MM
 
 
-def _seen_shares(models, points: np.ndarray) -> dict[int, float]:
-    """Per design bar, the share of its centreline's stations with scan points (any) within SEEN_REACH_M:
-    what the capture saw there, steel or ground.  A bar absent from a region the cameras saw leaves the
-    ground or its neighbours in view; one never in view leaves nothing."""
+def _seen_shares(models, points: np.ndarray) -> dict[int, tuple[float, float]]:
+    """Per design bar, (share of its centreline's stations with scan points of any kind within
+    SEEN_REACH_M, share with points where its own surface would be).  The first is what the capture
+    saw there, steel or ground: a bar absent from a region the cameras saw leaves the ground or its
+    neighbours in view; one never in view leaves nothing.  The second tells a bar that is there but
+    was not told apart from a neighbour it touches (a lap splice beside its main bar) from one that is
+    absent, where only the neighbours' contact lines and crossing bars come that close."""
     tree = cKDTree(points[:: max(1, len(points) // 400_000)])
     shares = {}
     for model in models:
         stations = polyline(list(model.pieces), MATCH_STATION_M, 1e-4)
-        hits = tree.query_ball_point(stations, SEEN_REACH_M, return_length=True)
-        shares[model.id] = float(np.mean(hits > 0)) if len(stations) else 0.0
+        if not len(stations):
+            shares[model.id] = (0.0, 0.0)
+            continue
+        seen = tree.query_ball_point(stations, SEEN_REACH_M, return_length=True)
+        steel = tree.query_ball_point(stations, model.radius + STEEL_REACH_M, return_length=True)
+        shares[model.id] = (float(np.mean(seen > 0)), float(np.mean(steel > 0)))
     return shares
 
 
-def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, float]) -> list[dict]:
+def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float, float]]) -> list[dict]:
     results = []
     for model in models:
         mine = [line for line in lines if line.bar == model.id]
+        seen_share, steel_share = seen.get(model.id, (0.0, 0.0))
         record = {"id": model.id, "role": model.role, "designation": model.designation,
-                  "lines": [line.id for line in mine], "seen_share": round(seen.get(model.id, 0.0), 3)}
+                  "lines": [line.id for line in mine], "seen_share": round(seen_share, 3),
+                  "steel_share": round(steel_share, 3)}
         if not mine:
-            record.update(status="missing" if seen.get(model.id, 0.0) >= MIN_SEEN_SHARE else "not_seen",
-                          measured=None)
+            record.update(status=_unmatched_status(seen_share, steel_share), measured=None)
         else:
             votes: dict[str, int] = {}
             for line in mine:
@@ -420,6 +433,13 @@ def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, float]) -> l
             record["status"] = "not_inspected"
         results.append(record)
     return results
+
+
+def _unmatched_status(seen_share: float, steel_share: float) -> str:
+    """A design bar no measured line matched: never in view, there but not told apart, or missing."""
+    if seen_share < MIN_SEEN_SHARE:
+        return "not_seen"
+    return "unresolved" if steel_share >= UNRESOLVED_STEEL_SHARE else "missing"
 
 
 def _diameter_status(measured: dict, designation: str) -> str:
@@ -470,13 +490,15 @@ def _member_size_mm(tie) -> float:
 
 def _issues(bars: list[dict], spacings: list[dict], lines: dict[int, MeasuredLine]) -> list[dict]:
     """Every issue with the evidence it rests on: the lines and their points, the fitted circles, the
-    measured and designed values.  A bar never in view is not an issue: it is listed as not_seen."""
+    measured and designed values.  A bar never in view is not an issue: it is listed as not_seen; nor
+    is one with steel all along it that no line was told apart for (unresolved)."""
     issues = []
     for bar in bars:
         if bar["status"] == "missing":
             issues.append({"key": f"missing:{bar['id']}", "kind": "missing_bar", "bars": [bar["id"]],
                            "design": bar["designation"], "measured": None,
-                           "evidence": {"lines": [], "seen_share": bar["seen_share"]},
+                           "evidence": {"lines": [], "seen_share": bar["seen_share"],
+                                        "steel_share": bar["steel_share"]},
                            "message": f"bar {bar['id']} ({bar['designation']}, {bar['role']}) was not found, "
                                       f"though {bar['seen_share']:.0%} of it was in view"})
         elif bar["status"] == "wrong_diameter":

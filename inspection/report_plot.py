@@ -17,7 +17,7 @@ from ..model.bar_geometry import polyline
 from ..model.spec import bar_models
 
 OK, BAD, UNSEEN = "#2e9d3a", "#d62728", "#9a9a9a"
-GREY_STATES = ("not_inspected", "not_seen")
+GREY_STATES = ("not_inspected", "not_seen", "unresolved")
 
 
 def plan_view(design: dict, report: dict, path: Path) -> None:
@@ -85,7 +85,7 @@ def _label_bar_end(ax, xy: np.ndarray, label: str, colour: str) -> None:
 
 def _bar_label(bar: dict, flagged: bool) -> str:
     """The id, and the news: missing, not seen, not inspected, or a size measured other than designed."""
-    words = {"missing": "missing", "not_seen": "not seen", "not_inspected": "not inspected"}
+    words = {"missing": "missing", "not_seen": "not seen", "not_inspected": "not inspected", "unresolved": "unresolved"}
     if bar["status"] in words:
         return f"{bar['id']} {words[bar['status']]}"
     if flagged and bar["measured"] is not None and bar["status"] == "wrong_diameter":

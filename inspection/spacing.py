@@ -135,23 +135,28 @@ def mean_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> float | None:
 def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> tuple[float, float] | None:
     """(spacing, overlap length it rests on) of two bars from their pieces (measured lines).
 
-    Each piece of one bar is paired with its counterpart on the other: the nearest parallel piece
-    among those overlapping it over at least half the longest overlap (a tie's front side to the
-    next tie's front side, not its back; a bar's long line, not a short stray line beside it,
-    which the plain nearest piece let win by 3-6 mm).  The spacing is the overlap-weighted median
-    over the pairs."""
-    values, weights = [], []
-    for a in pieces_a:
-        found = [f for b in pieces_b if (f := spacing_and_overlap(a, b)) is not None]
-        if not found:
-            continue
-        longest = max(overlap for _, overlap in found)
-        d, overlap = min((f for f in found if f[1] >= COUNTERPART_OVERLAP_SHARE * longest), key=lambda f: f[0])
-        values.append(d)
-        weights.append(overlap)
-    if not values:
+    Pieces are paired with their counterparts, both ways: the nearest parallel piece among those
+    overlapping it over at least half the longest overlap (a bar's long line, not a short stray line
+    beside it, which the plain nearest piece let win by 3-6 mm), and only where each is the other's
+    counterpart: a tie whose front side went unseen would otherwise pair the next tie's front with
+    its back, 400 mm off.  The spacing is the overlap-weighted median over the pairs."""
+    forward = {i: _counterpart(a, pieces_b) for i, a in enumerate(pieces_a)}
+    backward = {j: _counterpart(b, pieces_a) for j, b in enumerate(pieces_b)}
+    pairs = [found for i, (j, found) in forward.items() if j is not None and backward[j][0] == i]
+    if not pairs:
         return None
-    return _weighted_median(np.array(values), np.array(weights)), float(sum(weights))
+    values, weights = np.array([d for d, _ in pairs]), np.array([overlap for _, overlap in pairs])
+    return _weighted_median(values, weights), float(weights.sum())
+
+
+def _counterpart(piece: Piece, others: list[Piece]) -> tuple[int | None, tuple[float, float] | None]:
+    """(index, (spacing, overlap)) of ``piece``'s counterpart among ``others``, or (None, None)."""
+    found = [(k, f) for k, other in enumerate(others) if (f := spacing_and_overlap(piece, other)) is not None]
+    if not found:
+        return None, None
+    longest = max(overlap for _, (_, overlap) in found)
+    return min((item for item in found if item[1][1] >= COUNTERPART_OVERLAP_SHARE * longest),
+               key=lambda item: item[1][0])
 
 
 def _weighted_median(values: np.ndarray, weights: np.ndarray) -> float:

@@ -136,12 +136,14 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             (stage_dir / "design.json").write_text(dumps(defects.design_of(spec)), encoding="utf-8")
         bars = bar_models(spec)
         distance = stages.run("ground_truth", BarDistance, bars)
+        coverage = None
         if cameras:
             intrinsics, poses = cameras
         else:
             phone = cam.phone_intrinsics(*options.resolution)
-            views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, phone,
-                               capture_settings(spec, options))
+            settings = capture_settings(spec, options)
+            views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, phone, settings)
+            coverage = cam.views_to_cover(cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3))), phone, settings)
             poses = [v["camera_to_world_opencv"] for v in views]
             intrinsics = cam.per_view(phone, len(poses))
         names = [f"images/{k:04d}{'.jpg' if options.image_format == 'jpeg' else '.png'}" for k in range(len(poses))]
@@ -172,6 +174,7 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             cloud_quality, visible_bar = stages.run("quality", _quality, spec, options, points, baked, rendered,
                                                     intrinsics, poses, distance, _crop_box(bars, options.crop_margin_m))
         metrics = _metrics(spec, options, stages, points, truth, baked, nn, rendered, distance)
+        metrics["capture_coverage"] = coverage
         if options.mode == "sfm-mvs":
             metrics["photogrammetry"] = capture.details
         if cloud_quality is not None:

@@ -1,13 +1,17 @@
-"""Site-size slabs for checking the inspection without a render: a design, its as-built, and the cloud
-a capture from above would give of it, cheaply.
+"""Site-size slabs and columns for checking the inspection without a render: a design, its as-built,
+and the cloud a capture would give of it, cheaply.
 
-The as-built carries realistic deviations (bars shifted up to 8 mm, bowed up to 6 mm, turned up to
-0.15 degrees); the cloud is the bars' upper surfaces sampled every ``spacing_m`` with 0.7 mm noise,
-stray points around the bars (one in thirty, 12 mm out) and a ground, as a depth capture gives them.
-It stands in for a capture, so what it measures is the inspection, not the reconstruction.
+A slab's as-built carries realistic deviations (bars shifted up to 8 mm, bowed up to 6 mm, turned up
+to 0.15 degrees); a column's, each tie up to 10 mm up or down the column (its mains are tied into the ties'
+corners and faces, so they keep their place in plan).  The cloud is the surfaces a capture sees (a slab's upper side from above, a column's
+outer side from around it) sampled every ``spacing_m`` with 0.7 mm noise, stray points around the
+bars (one in thirty, 12 mm out) and a ground, as a depth capture gives them.  It stands in for a
+capture, so what it measures is the inspection, not the reconstruction.
 """
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 
@@ -34,10 +38,42 @@ def site_slab(side_m: float, seed: int) -> tuple[dict, dict]:
     return (layouts.make_spec("slab", seed, params | AS_DESIGNED), layouts.make_spec("slab", seed, params | AS_BUILT))
 
 
+COLUMN = {"shape": "rectangular", "width_m": 0.5, "depth_m": 0.5, "cover_m": 0.04, "main_designation": "D25",
+          "bars_per_side": 3, "tie_designation": "D13", "tie_spacing_m": 0.15, "lap_splices": True}
+COLUMN_TIE_SHIFT_M = 0.010
+
+
+def site_column(height_m: float, seed: int) -> tuple[dict, dict]:
+    """(design, as-built) of a 500 mm square column ``height_m`` tall: 8 D25 mains, D13 ties at 150 mm."""
+    design = layouts.make_spec("column", seed, COLUMN | {"height_m": height_m})
+    built = copy.deepcopy(design)
+    rng = np.random.default_rng([seed, 1])
+    for bar in (b for b in built["bars"] if b["role"] == "tie"):
+        rise = rng.uniform(-COLUMN_TIE_SHIFT_M, COLUMN_TIE_SHIFT_M)
+        bar["centerline_m"] = (np.asarray(bar["centerline_m"]) + [0.0, 0.0, rise]).tolist()
+    return design, built
+
+
 def cloud_from_above(spec: dict, seed: int, spacing_m: float = 0.006) -> np.ndarray:
+    """A slab's cloud: the bars' upper side, as cameras above see it."""
+    return _cloud(spec, seed, spacing_m, lambda points, normals: normals[:, 2] > -0.2)
+
+
+def cloud_from_around(spec: dict, seed: int, spacing_m: float = 0.006) -> np.ndarray:
+    """A column's cloud: the bars' side facing out of the cage, as cameras walking round it see it."""
+    centre = np.mean([np.mean(b["centerline_m"], axis=0) for b in spec["bars"]], axis=0)
+
+    def seen(points, normals):
+        outward = points[:, :2] - centre[:2]
+        return np.einsum("ij,ij->i", normals[:, :2], outward) > -0.2 * np.linalg.norm(outward, axis=1)
+
+    return _cloud(spec, seed, spacing_m, seen)
+
+
+def _cloud(spec: dict, seed: int, spacing_m: float, seen_from) -> np.ndarray:
     rng = np.random.default_rng(seed)
     surface = sample_surface(bar_models(spec), density_per_m2=1 / spacing_m ** 2, rng=rng)
-    seen = surface.normals[:, 2] > -0.2  # cameras above see the bars' upper side
+    seen = seen_from(surface.points, surface.normals)
     bars = surface.points[seen] + rng.normal(0, NOISE_M, (seen.sum(), 3))
     strays = int(len(bars) * STRAY_SHARE)
     stray = bars[rng.choice(len(bars), strays)] + rng.normal(0, STRAY_M, (strays, 3))

@@ -71,10 +71,38 @@ def test_a_plain_millimetre_tolerance_is_allowed_and_a_bad_one_names_its_flag():
 def test_the_site_benchmark_report_says_what_its_rows_hold():
     from rebar_synth.bench.site_suite import site_report
 
-    row = {"side_m": 3.0, "seed": 0, "bars": 42, "spacings_measured": 40, "spacings": 40, "registered": True,
-           "warnings": [], "seconds": 60.0, "peak_mb": 900.0}
-    clean = site_report({"size": "quick", "rows": [row | {"case": "clean", "false": [], "missed": []},
-                                                     row | {"case": "defects", "false": [], "missed": []}]})
-    assert "| 3 m | clean | 1 | 42 | 0 (0) | 0 | 40 of 40 |" in clean and "no false issue in 2 inspections" in clean
-    wrong = site_report({"size": "quick", "rows": [row | {"case": "clean", "false": ["missing:7"], "missed": []}]})
-    assert "| 3 m | clean | 1 | 42 | 1 (1) |" in wrong and "seed 0, clean: false missing:7; missed -." in wrong
+    row = {"layout": "slab", "size_m": 3.0, "seed": 0, "bars": 42, "spacings_measured": 40, "spacings": 40,
+           "registered": True, "warnings": [], "seconds": 60.0, "peak_mb": 900.0}
+    clean = site_report({"size": "quick", "workers": 2, "rows": [row | {"case": "clean", "false": [], "missed": []},
+                                                                   row | {"case": "defects", "false": [], "missed": []}]})
+    assert "| slab 3 m x 3 m | clean | 1 | 42 | 0 (0) | 0 | 40 of 40 |" in clean
+    assert "no false issue in 2 inspections" in clean and "2 at once" in clean
+    column = row | {"layout": "column", "case": "clean", "false": ["missing:7"], "missed": []}
+    wrong = site_report({"size": "quick", "workers": 1, "rows": [column]})
+    assert "| column 3 m tall | clean | 1 | 42 | 1 (1) |" in wrong
+    assert "column 3 m tall, seed 0, clean: false missing:7; missed -." in wrong
+
+
+def test_a_site_column_gives_exactly_its_injected_defects_and_no_splice_reported_missing():
+    """A 3 m column (8 D25 mains, lap splices, D13 ties at 150 mm, ties up to 10 mm off as built),
+    seen from around and drifted off the design.  Two things made false issues here: a tie whose
+    front side went unseen paired the next tie's front with its back (about 430 mm for a 150 mm
+    spacing), and lap splices that segmentation did not tell apart from their mains were called
+    missing though steel lay all along them."""
+    from rebar_synth.bench import site_suite
+
+    design, as_built = site_scenes.site_column(3.0, 0)
+    requests = site_suite._defects(design)
+    points = site_scenes.drifted(site_scenes.cloud_from_around(defects.apply(as_built, requests), 0))
+    report = design_check.inspect(design, points).report
+    moved, resized, missing = (r["bar"] for r in requests)
+    keys = sorted(issue["key"] for issue in report["issues"])
+    assert keys == sorted(site_suite._expected(requests, report)), [i["message"] for i in report["issues"]]
+    assert f"spacing:{moved}-{moved + 1}" in keys and f"missing:{missing}" in keys and f"diameter:{resized}" in keys
+    states = {bar["id"]: bar for bar in report["bars"]}
+    assert states[missing]["steel_share"] < 0.5  # measured 0.36: its splice's and ties' contact lines
+    splices = [bar for bar in states.values() if bar["role"] == "splice"]
+    assert {bar["status"] for bar in splices} <= {"ok", "unresolved"}
+    assert all(bar["steel_share"] > 0.9 for bar in splices if bar["status"] == "unresolved")
+    tie_spacings = [s for s in report["spacings"] if s["kind"] == "tie" and s["status"] == "ok"]
+    assert len(tie_spacings) >= 15 and max(abs(s["error_mm"]) for s in tie_spacings) < 25
