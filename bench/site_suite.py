@@ -98,8 +98,8 @@ def _one_scene(layout: str, size_m: float, seed: int) -> list[dict]:
 def site_report(result: dict) -> str:
     rows = result["rows"]
     lines = ["", f"## Inspection at site size: false alarms and missed defects (site, size {result['size']})", "",
-             f"Scenes inspected {result['workers']} at once, one per core: the seconds are each inspection's own "
-             "wall time with the other running.", "",
+             (f"Scenes inspected {result['workers']} at once, one per core: the seconds are each inspection's own "
+              "wall time with the others running." if result["workers"] > 1 else "Scenes inspected one at a time."), "",
              "| scene | case | seeds | bars | false issues (worst seed) | missed defects | spacings measured "
              "| warnings | seconds (mean / worst) | peak memory |", "|---|---|---|---|---|---|---|---|---|---|"]
     for layout, size_m in dict.fromkeys((r["layout"], r["size_m"]) for r in rows):
