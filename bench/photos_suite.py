@@ -1,7 +1,7 @@
 """``bench --suite photos``: from photographs alone to an inspection report, beside the inspection paper.
 
-Each scene is rendered as a phone user captures it (the ``walk`` sampler, an 80 mm AprilTag beside
-the bars), written as JPEG with phone EXIF, and its truth moved out of reach.  Then ``reconstruct``
+Each scene is rendered as a phone user captures it (the ``walk`` sampler all the way round, an 80 mm
+AprilTag beside the bars), written as JPEG with phone EXIF, and its truth moved out of reach.  Then ``reconstruct``
 and ``inspect`` run as a user runs them, with no truth used; only the measurement afterwards reads
 the truth: scale error (the paper: 0.25 % on its column, 1.20 % on its slab), camera error in the
 tag's frame, spacing ME / MAE / MRE (paper: 0.06 / 1.61 mm / 0.98 %), diameter accuracy D25-D32
@@ -73,7 +73,8 @@ def run_photos_suite(size_name: str = "full") -> dict:
 def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> dict:
     row = {"layout": layout, "seed": seed}
     capture = root / "capture"
-    metrics = run_sample(["--layout", layout, "--seed", str(seed), "--mode", "depth", "--images", "--views", str(size.views), "--sampler", "walk",
+    metrics = run_sample(["--layout", layout, "--seed", str(seed), "--mode", "depth", "--images", "--views",
+                          str(size.views), "--sampler", "walk", "--walk-step-mm", "loop",
                           "--resolution", size.resolution, "--apriltag-mm", f"{size.tag_mm:g}", *extra], capture)
     if isinstance(metrics, str):
         return row | {"failed": f"render: {metrics}"}

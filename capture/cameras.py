@@ -20,6 +20,8 @@ from ..truth.ground_truth import sample_surface
 SAMPLERS = ("orbit", "hemisphere", "walk", "lanes")
 PHONE_EQUIVALENT_FOCAL_MM = 26.0
 LANE_ANGLE_DEG = 10.0  # between neighbouring frames of a lane, seen from the mat
+WALK_STEP_MM = 75.0  # a person's frames along a walk, unless spread round the loop
+LOOP = "loop"
 FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
 OPENCV_TO_BLENDER = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -158,7 +160,7 @@ class CaptureSettings:
     views: int = 48
     distance_m: tuple = (0.6, 0.8)  # camera to the structure's bounding box (walk: to its footprint)
     elevation_deg: tuple = (30.0, 60.0)
-    step_m: float = 0.075  # walk: path length between frames
+    step_m: float | str = WALK_STEP_MM / 1000  # walk: path length between frames, or LOOP: round the whole loop
     height_jitter_m: float = 0.005  # walk: per-frame wobble of the phone's height
     rotation_jitter_deg: float = 2.0
     min_clearance_m: float = 0.08  # nearest bar surface
@@ -176,9 +178,17 @@ class CaptureSettings:
         if not (-10.0 <= self.elevation_deg[0] <= self.elevation_deg[1] <= 90.0):
             raise UserError(f"{self.elevation_deg} is not allowed; allowed: -10 <= low <= high <= 90 degrees",
                             field="capture.elevation_deg")
-        if not 0.01 <= self.step_m <= 1.0:
-            raise UserError(f"{self.step_m} m is not allowed; allowed: 0.01 to 1 m", field="capture.step_m")
+        if self.step_m != LOOP:
+            check_walk_step(self.step_m * 1000)
         return self
+
+
+def check_walk_step(step_mm) -> None:
+    allowed = "allowed: 10 to 1000 mm, or loop (the views spread evenly round one whole walk)"
+    if step_mm == LOOP:
+        return
+    if isinstance(step_mm, bool) or not isinstance(step_mm, (int, float)) or not 10.0 <= step_mm <= 1000.0:
+        raise UserError(f"{step_mm!r} is not allowed; {allowed}", field="--walk-step-mm")
 
 
 def _at_distance(structure: Structure, direction: np.ndarray, distance: float) -> np.ndarray:
@@ -246,7 +256,7 @@ def _walk(structure: Structure, settings: CaptureSettings, rng, count: int):
         standoff, lift = distance * math.cos(math.radians(45)), distance * math.sin(math.radians(45))
     a, b = half + standoff
     perimeter = math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))  # Ramanujan
-    step = settings.step_m
+    step = perimeter / settings.views if settings.step_m == LOOP else settings.step_m
     start = rng.uniform(0, 2 * math.pi)
     z_low = structure.low[2] + 0.15 if structure.is_tall else structure.high[2] + lift
     z_high = structure.high[2] - 0.1 if structure.is_tall else z_low
@@ -316,8 +326,13 @@ def views_to_cover(structure: Structure, intrinsics: Intrinsics, settings: Captu
         standoff = distance if structure.is_tall else distance * math.cos(math.radians(45))
         a, b = half + standoff
         loop_m = math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
+        if settings.step_m == LOOP:
+            return {"views": settings.views, "views_to_cover": settings.views, "covered_share": 1.0,
+                    "what": f"the {loop_m:.1f} m walk round it, a frame every {loop_m / settings.views * 1000:.0f} mm",
+                    "hint": ""}
         needed = math.ceil(loop_m / settings.step_m)
         what = f"the {loop_m:.1f} m walk round it at a frame every {settings.step_m * 1000:.0f} mm"
+        hint = f"--views {needed} covers it all, or --walk-step-mm loop spreads these round it"
     elif settings.sampler == "lanes":
         axis = 0 if structure.size[0] >= structure.size[1] else 1
         along, across = structure.size[axis], structure.size[1 - axis]
@@ -326,10 +341,11 @@ def views_to_cover(structure: Structure, intrinsics: Intrinsics, settings: Captu
         lanes = max(1, math.ceil(across / (LANE_OVERLAP * footprint_across)))
         needed = lanes * (math.floor(along / spacing) + 1)
         what = f"{lanes} lane{'s' if lanes > 1 else ''} across it, each point of the mat in two"
+        hint = f"--views {needed} covers it all"
     else:
         return None
     return {"views": settings.views, "views_to_cover": needed, "covered_share": round(min(1.0, settings.views / needed), 3),
-            "what": what}
+            "what": what, "hint": hint}
 
 
 LANE_OVERLAP = 0.5  # lanes half an image width apart: every point of the mat in two lanes' views

@@ -67,7 +67,7 @@ def cmd_sample(args) -> int:
     coverage = metrics.get("capture_coverage")
     if coverage and coverage["covered_share"] < 1:
         print(f"note: {coverage['views']} views cover {coverage['covered_share']:.0%} of {coverage['what']}; "
-              f"--views {coverage['views_to_cover']} covers it all", file=sys.stderr)
+              f"{coverage['hint']}", file=sys.stderr)
     return 0
 
 

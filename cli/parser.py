@@ -10,7 +10,7 @@ import json
 import math
 from pathlib import Path
 
-from ..capture.cameras import SAMPLERS
+from ..capture.cameras import LOOP, SAMPLERS, WALK_STEP_MM
 from ..capture.render_presets import NAMES as RENDER_PRESETS
 from ..common.errors import UserError
 from ..formats import scans
@@ -429,6 +429,9 @@ def _capture_arguments(parser) -> None:
                         help="camera sampler (default auto: lanes over a slab, orbit around a column, wall or beam)")
     parser.add_argument("--distance", help="camera distance in m, NEAR-FAR or one value "
                                            "(default: 0.6-0.8, columns 0.3-0.5)")
+    parser.add_argument("--walk-step-mm", default=str(WALK_STEP_MM), type=_walk_step,
+                        help=f"walk sampler: mm between frames (default {WALK_STEP_MM:g}), or loop: the views spread "
+                             "evenly round one whole walk")
     parser.add_argument("--images", action=argparse.BooleanOptionalAction, default=None,
                         help="render beauty images (default: yes, except in mesh mode)")
     parser.add_argument("--image-format", default="png", choices=("png", "jpeg"))
@@ -470,6 +473,15 @@ def _distance(text: str | None) -> tuple[float, float] | None:
     return parts[0], parts[1]
 
 
+def _walk_step(text: str) -> float | str:
+    if text == LOOP:
+        return LOOP
+    try:
+        return float(text)
+    except ValueError:
+        raise UserError(f"{text!r} is not allowed; allowed: mm between frames, or loop", field="--walk-step-mm") from None
+
+
 def sample_options(args) -> SampleOptions:
     chosen = quality_presets.resolve(args.quality, {name: getattr(args, name) for name in quality_presets.DEFAULTS})
     for name, value in chosen.items():  # resolved once, so a dataset forwards the very same settings
@@ -481,6 +493,7 @@ def sample_options(args) -> SampleOptions:
                                            icp=args.icp)
     return SampleOptions(mode=args.mode, views=args.views, resolution=_resolution(args.resolution),
                          preset=args.preset, sampler=args.sampler, distance_m=_distance(args.distance),
+                         walk_step_mm=args.walk_step_mm,
                          images=args.images, image_format=args.image_format,
                          gsd_mm=getattr(args, "gsd_mm", None), apriltag_mm=args.apriltag_mm,
                          photogrammetry=photogrammetry).check()
@@ -526,7 +539,8 @@ def _design_from_args(args) -> dict:
 def forwarded_sample_arguments(args) -> list[str]:
     """The ``sample`` arguments of a dataset or sweep, for its worker processes."""
     forwarded = ["--layout", args.layout, "--mode", args.mode, "--views", str(args.views), "--resolution",
-                 args.resolution, "--preset", args.preset, "--sampler", args.sampler, "--image-format",
+                 args.resolution, "--preset", args.preset, "--sampler", args.sampler,
+                 "--walk-step-mm", f"{args.walk_step_mm}", "--image-format",
                  args.image_format, "--pose-source", args.pose_source, "--matcher", args.matcher, "--mapper",
                  args.mapper, "--min-registered", str(args.min_registered), "--dense-backend", args.dense_backend]
     forwarded += [arg for p in args.param for arg in ("--param", p)]

@@ -23,7 +23,8 @@ APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
 def capture_settings(spec: dict, options) -> cam.CaptureSettings:
     distance = options.distance_m or DISTANCE_BY_LAYOUT.get(spec["layout"]["rule"], DEFAULT_DISTANCE)
     sampler = options.sampler if options.sampler != "auto" else cam.sampler_for(bar_models(spec))
-    return cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance)).check()
+    step = options.walk_step_mm if options.walk_step_mm == cam.LOOP else options.walk_step_mm / 1000
+    return cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance), step_m=step).check()
 
 
 def prepare_spec(spec: dict, options,
@@ -43,6 +44,8 @@ def prepare_spec(spec: dict, options,
                        "resolution": list(options.resolution) if one else [[k.width, k.height] for k in views],
                        "preset": options.preset, "intrinsics": models[0].to_dict() if one else [k.to_dict() for k in views],
                        "mode": options.mode}
+    if settings.sampler == "walk":
+        spec["capture"]["walk_step_mm"] = options.walk_step_mm
     if given:
         spec["capture"]["cameras"] = "given"
     finest = max(models, key=lambda k: k.fx)  # the level of detail the sharpest view resolves

@@ -62,6 +62,7 @@ class SampleOptions:
     preset: str = "auto"  # a render preset, or auto: from the level of detail (render_presets.resolve)
     sampler: str = "auto"  # a capture sampler, or auto: capture/cameras.py sampler_for
     distance_m: tuple | None = None
+    walk_step_mm: float | str = cam.WALK_STEP_MM  # walk: path between frames, or "loop": the views spread round it
     images: bool | None = None  # beauty renders; default: all modes but mesh
     image_format: str = "png"
     label_threshold_m: float = labels_mod.DEFAULT_THRESHOLD_M
@@ -89,6 +90,7 @@ class SampleOptions:
         if self.apriltag_mm is not None and not 10.0 <= self.apriltag_mm <= 2000.0:
             raise UserError(f"{self.apriltag_mm:g} is not allowed; allowed: 10 to 2000 mm", field="--apriltag-mm")
         render_presets.check(self.preset)
+        cam.check_walk_step(self.walk_step_mm)
         self.photogrammetry.check()
         return self
 

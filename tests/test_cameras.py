@@ -57,6 +57,32 @@ def test_walk_frames_are_a_step_apart():
     assert steps.min() > 0.85 * settings.step_m and steps.max() < 1.15 * settings.step_m
 
 
+def test_a_walk_round_the_loop_spreads_its_views_all_the_way_round():
+    structure, bar_distance = _scene("slab")
+    settings = cam.CaptureSettings(sampler="walk", views=24, step_m=cam.LOOP)
+    views = cam.sample_cameras(structure, cam.phone_intrinsics(640, 480), settings, np.random.default_rng(2),
+                               bar_distance)
+    offsets = np.array([v["camera_to_world_opencv"][:3, 3] - structure.centre for v in views])
+    azimuths = np.sort(np.degrees(np.arctan2(offsets[:, 1], offsets[:, 0])))
+    gaps = np.diff(np.r_[azimuths, azimuths[0] + 360])
+    assert len(views) == 24 and gaps.max() < 2 * 360 / 24  # every view kept: 15 degrees apart on the ellipse
+    assert cam.views_to_cover(structure, cam.phone_intrinsics(640, 480), settings)["covered_share"] == 1.0
+
+
+def test_a_site_slab_needs_more_views_than_the_default_and_is_told_how_many():
+    from rebar_synth.pipeline import site_scenes
+
+    bars = spec_mod.bar_models(site_scenes.site_slab(3.0, 0)[1])
+    structure = cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3)))
+    phone = cam.phone_intrinsics(640, 480)
+    walk = cam.views_to_cover(structure, phone, cam.CaptureSettings(sampler="walk", views=48))
+    # A loop round 3.1 m at 0.49 m out is 12.9 m: 172 frames 75 mm apart.
+    assert walk["views_to_cover"] == 172 and walk["covered_share"] == pytest.approx(48 / 172, abs=1e-3)
+    lanes = cam.views_to_cover(structure, phone, cam.CaptureSettings(sampler="lanes", views=48))
+    assert lanes["views_to_cover"] == 7 * 26 and "7 lanes" in lanes["what"]  # 26 frames 10 degrees apart a lane
+    assert cam.views_to_cover(structure, phone, cam.CaptureSettings(sampler="orbit", views=48)) is None
+
+
 def test_the_same_seed_gives_the_same_cameras_and_more_cameras_keep_the_first_ones():
     structure, bar_distance = _scene("slab", {"bars_x": 6, "bars_y": 6})
     intrinsics = cam.phone_intrinsics(320, 240)

@@ -74,9 +74,11 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
     (["generate", "--layout", "slab", "--hdri-dir", "no/such/folder"], "--hdri-dir"),
     (["generate", "--layout", "slab"], "arguments: the following arguments are required: --out"),
     (["frobnicate"], "arguments: argument command"),
+    (["sample", "--layout", "slab", "--walk-step-mm", "5"], "--walk-step-mm: 5.0 is not allowed; allowed: 10 to 1000"),
+    (["sample", "--layout", "slab", "--walk-step-mm", "far"], "--walk-step-mm: 'far' is not allowed"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, field):
-    if "--out" not in args and args[0] == "generate" and "required" not in field:
+    if "--out" not in args and args[0] in ("generate", "sample") and "required" not in field:
         args = args + ["--out", str(tmp_path / "o")]
     result = run_cli(*args, cwd=tmp_path)
     assert result.returncode == 2
@@ -84,6 +86,19 @@ def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, field):
     assert len(lines) == 1 and lines[0].startswith("error: ") and field in lines[0], result.stderr
     assert "Traceback" not in result.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_sample_says_when_its_walk_does_not_go_all_the_way_round(tmp_path):
+    short = run_cli("sample", "--layout", "slab", "--mode", "mesh", "--sampler", "walk", "--views", "12",
+                    "--out", str(tmp_path / "short"))
+    assert short.returncode == 0, short.stderr
+    # The slab default's loop is 9.6 m: 129 frames 75 mm apart.
+    assert ("note: 12 views cover 9% of the 9.6 m walk round it at a frame every 75 mm; --views 129 covers it all, "
+            "or --walk-step-mm loop spreads these round it") in short.stderr
+    loop = run_cli("sample", "--layout", "slab", "--mode", "mesh", "--sampler", "walk", "--views", "12",
+                   "--walk-step-mm", "loop", "--out", str(tmp_path / "loop"))
+    assert loop.returncode == 0 and "note:" not in loop.stderr
+    assert json.loads((tmp_path / "loop" / "metrics.json").read_text())["capture_coverage"]["covered_share"] == 1.0
 
 
 def test_a_failed_run_keeps_what_was_already_written(tmp_path):
