@@ -28,17 +28,21 @@ def chosen_sampler(settings, bars) -> str:
     return cam.sampler_for(bars) if settings.sampler == "auto" else settings.sampler
 
 
-def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray], str]:
-    """The intrinsics, camera-to-world poses and the sampler that placed them."""
+def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray], str, str]:
+    """The intrinsics, camera-to-world poses, the sampler that placed them and what they leave uncovered."""
     from ..truth.ground_truth import BarDistance  # scipy: imported on use, not at register time
 
     bars = bar_models(spec)
     sampler = chosen_sampler(settings, bars)
     capture = cam.CaptureSettings(sampler=sampler, views=settings.views,
-                                  distance_m=(settings.distance_near_m, settings.distance_far_m)).check()
+                                  distance_m=(settings.distance_near_m, settings.distance_far_m),
+                                  step_m=cam.LOOP if settings.walk_loop else settings.walk_step_mm / 1000).check()
     intrinsics = cam.phone_intrinsics(settings.resolution_x, settings.resolution_y)
     views = cam.sample_for_seed(spec["seed"], bars, BarDistance(bars), intrinsics, capture)
-    return intrinsics, [v["camera_to_world_opencv"] for v in views], sampler
+    coverage = cam.views_to_cover(cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3))), intrinsics, capture)
+    short = (f"; they cover {coverage['covered_share']:.0%} of {coverage['what']}, {coverage['views_to_cover']} "
+             f"views all of it" if coverage and coverage["covered_share"] < 1 else "")
+    return intrinsics, [v["camera_to_world_opencv"] for v in views], sampler, short
 
 
 class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
@@ -60,13 +64,13 @@ class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
         from ..truth.ground_truth import rib_tolerance  # scipy: imported on use, not at register time
 
         spec = scene_spec(context.scene)
-        intrinsics, poses, sampler = sample_views(spec, settings)
+        intrinsics, poses, sampler, short = sample_views(spec, settings)
         geometry = spec["geometry"]
         ribs = rib_tolerance(bar_models(spec), geometry["level_of_detail"], geometry["target_gsd_mm"] / 1000)
         chosen = render_presets.resolve(settings.preset, ribs_modelled=ribs > 0)
         render.configure(context.scene, intrinsics, render_presets.preset(chosen), spec["seed"])
         render.place_cameras(context.scene, intrinsics, poses)
-        return f"{len(poses)} cameras placed ({sampler})"
+        return f"{len(poses)} cameras placed ({sampler}){short}"
 
 
 def placed_cameras() -> list:

@@ -1,7 +1,7 @@
 """Capture: how cameras are sampled around the built scene, the render preset, and the render folder."""
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from .base import RebarPanel, StageSettings, draw_props
 
@@ -16,6 +16,10 @@ class RebarSynthCaptureSettings(StageSettings, bpy.types.PropertyGroup):
     views: IntProperty(name="Views", min=1, max=2000, default=48)
     distance_near_m: FloatProperty(name="Nearest", min=0.05, max=50.0, default=0.6, unit="LENGTH")
     distance_far_m: FloatProperty(name="Farthest", min=0.05, max=50.0, default=0.8, unit="LENGTH")
+    walk_step_mm: FloatProperty(name="Walk Step (mm)", min=10.0, max=1000.0, default=75.0,
+                                description="Path between a walk's frames, as --walk-step-mm")
+    walk_loop: BoolProperty(name="Whole Loop", default=False,
+                            description="Spread the views evenly round one whole walk (--walk-step-mm loop)")
     resolution_x: IntProperty(name="Width", min=16, max=8192, default=640, subtype="PIXEL")
     resolution_y: IntProperty(name="Height", min=16, max=8192, default=480, subtype="PIXEL")
     preset: EnumProperty(name="Render Preset", default="auto", items=[
@@ -31,6 +35,8 @@ class VIEW3D_PT_rebar_synth_capture(RebarPanel, stage="capture"):
     def draw_settings(self, layout, settings):
         draw_props(layout, settings, ("sampler", "views"))
         draw_props(layout, settings, ("distance_near_m", "distance_far_m"), align=True)
+        if settings.sampler == "walk":
+            draw_props(layout, settings, ("walk_loop",) if settings.walk_loop else ("walk_loop", "walk_step_mm"))
         draw_props(layout, settings, ("resolution_x", "resolution_y"), align=True)
         layout.prop(settings, "preset")
         layout.operator("rebar_synth.sample_cameras", icon="CAMERA_DATA")

@@ -363,7 +363,8 @@ def test_sample_cameras_auto_walks_lanes_over_a_slab_and_orbits_a_column(ui):
     capture.views, capture.resolution_x, capture.resolution_y = 4, 32, 24
     slab = add(bpy, "slab", **SLAB)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
-    assert capture.status == "4 cameras placed (lanes)"
+    # Four views cannot cover the mat: the status says so, with the count that would.
+    assert capture.status.startswith("4 cameras placed (lanes); they cover ") and "views all of it" in capture.status
     cameras = bpy.data.collections["Rebar Synth Cameras"].objects
     top = max(v.co.z for o in generators.bars_of(slab) for v in o.data.vertices)
     for camera in cameras:  # above the mat, looking down at it (a Blender camera looks along its -z)
@@ -373,6 +374,12 @@ def test_sample_cameras_auto_walks_lanes_over_a_slab_and_orbits_a_column(ui):
     add(bpy, "column", height_m=0.6)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     assert capture.status == "4 cameras placed (orbit)"
+    capture.sampler, capture.walk_loop = "walk", True
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    assert capture.status == "4 cameras placed (walk)"  # round the whole loop: nothing left uncovered
+    capture.walk_loop = False
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    assert capture.status.startswith("4 cameras placed (walk); they cover ")
 
 
 def test_sample_cameras_asks_before_replacing_cameras_moved_or_changed_by_hand(ui):

@@ -324,12 +324,22 @@ def states_of_dataset(settings):
         yield
 
 
+def states_of_capture(settings):
+    """Auto, then a walk with its step, then a walk round the whole loop."""
+    yield
+    settings.sampler = "walk"
+    yield
+    settings.walk_loop = True
+    yield
+    settings.sampler, settings.walk_loop = "auto", False
+
+
 def one_state(settings):
     yield
 
 
 PANEL_STATES = {"VIEW3D_PT_rebar_synth_generate": ("generate", states_of_generate),
-                "VIEW3D_PT_rebar_synth_capture": ("capture", one_state),
+                "VIEW3D_PT_rebar_synth_capture": ("capture", states_of_capture),
                 "VIEW3D_PT_rebar_synth_dataset": ("dataset", states_of_dataset),
                 "VIEW3D_PT_rebar_synth_export": ("export", states_of_dataset),  # the same modes
                 "VIEW3D_PT_rebar_synth_inspect": ("inspect", one_state)}

@@ -129,7 +129,7 @@ def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):
         capture.distance_near_m, capture.distance_far_m = 0.5, 0.6
         assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
         cameras = sorted(bpy.data.collections["Rebar Synth Cameras"].objects, key=lambda o: o.name)
-        assert len(cameras) == 3 and capture.status == "3 cameras placed (lanes)"  # auto over a flat mat
+        assert len(cameras) == 3 and capture.status.startswith("3 cameras placed (lanes)")  # auto over a flat mat
         capture.render_dir = str(tmp_path / "renders")
         assert bpy.ops.rebar_synth.render_views() == {"FINISHED"}
         assert sorted(p.name for p in (tmp_path / "renders" / "images").iterdir()) == ["0000.png", "0001.png", "0002.png"]
