@@ -2,11 +2,12 @@
 and the cloud a capture would give of it, cheaply.
 
 A slab's as-built carries realistic deviations (bars shifted up to 8 mm, bowed up to 6 mm, turned up
-to 0.15 degrees); a column's, each tie up to 10 mm up or down the column (its mains are tied into the ties'
-corners and faces, so they keep their place in plan).  The cloud is the surfaces a capture sees (a slab's upper side from above, a column's
-outer side from around it) sampled every ``spacing_m`` with 0.7 mm noise, stray points around the
-bars (one in thirty, 12 mm out) and a ground, as a depth capture gives them.  It stands in for a
-capture, so what it measures is the inspection, not the reconstruction.
+to 0.15 degrees); a column's, each tie up to 10 mm up or down the column (its mains are tied into
+the ties' corners and faces, so they keep their place in plan).  The cloud is the surfaces a capture
+sees (a slab's upper side from above, a column's outer side from around it) sampled every
+``spacing_m`` with 0.7 mm noise, stray points around the bars (one in thirty, 12 mm out) and a
+ground, as a depth capture gives them.  It stands in for a capture, so what it measures is the
+inspection, not the reconstruction.
 """
 
 from __future__ import annotations
