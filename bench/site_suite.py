@@ -20,8 +20,10 @@ import numpy as np
 from tqdm import tqdm
 
 from ..common.memory import peak_rss_mb
-from ..inspection.design_check import inspect
+from ..inspection import spacing
+from ..inspection.design_check import design_pieces, designed_spacings, inspect
 from ..model import defects
+from ..model.spec import bar_models
 from ..pipeline import site_scenes
 
 
@@ -53,12 +55,33 @@ def _defects(design: dict) -> list[dict]:
     return [moved, {"type": "diameter", "bar": mains[1]}, {"type": "missing", "bar": mains[-2]}]
 
 
-def _expected(requests: list[dict], report: dict) -> set[str]:
-    """The issues the defects cause: the resized and the missing bar, and every designed spacing of the
-    moved bar (the design's pairs, which the report lists whether measured or not)."""
-    moved, resized, missing = (r["bar"] for r in requests)
-    pairs = {f"spacing:{a}-{b}" for a, b in (s["bars"] for s in report["spacings"]) if moved in (a, b) and missing not in (a, b)}
-    return {f"diameter:{resized}", f"missing:{missing}"} | pairs
+def expected_issues(requests: list[dict], case_spec: dict, report: dict) -> tuple[set[str], set[str]]:
+    """(the issues the scene truly has, those it may be given), from its truth: the resized and the
+    missing bar, and every designed spacing whose as-built value (the case's own bars, defects and
+    deviations included) is out of its tolerance.  A spacing within JUDGEMENT_MM of its limit is
+    open either way: a measurement a millimetre off cannot be held to it."""
+    required = {f"diameter:{requests[1]['bar']}", f"missing:{requests[2]['bar']}"} if requests else set()
+    allowed = set(required)
+    truth = designed_spacings(bar_models(case_spec))
+    built = {m.id: m for m in bar_models(case_spec)}
+    for item in report["spacings"]:
+        a, b = item["bars"]
+        if a not in built or b not in built:
+            continue
+        # A pair the as-built's own neighbour graph does not hold (a tie moved past its neighbour's
+        # neighbour) is measured between the two bars directly.
+        true_m = truth[(a, b)][1] if (a, b) in truth else spacing.mean_spacing(*(design_pieces([built[k]]) for k in (a, b)))
+        if true_m is None:
+            continue
+        error_mm = abs(true_m * 1000 - item["design_mm"])
+        if error_mm > item["tolerance_mm"] + JUDGEMENT_MM:
+            required.add(f"spacing:{a}-{b}")
+        if error_mm > item["tolerance_mm"] - JUDGEMENT_MM:
+            allowed.add(f"spacing:{a}-{b}")
+    return required, allowed
+
+
+JUDGEMENT_MM = 2.0
 
 
 def run_site_suite(size_name: str = "full", workers: int | None = None) -> dict:
@@ -85,10 +108,11 @@ def _one_scene(layout: str, size_m: float, seed: int) -> list[dict]:
         started = time.perf_counter()
         report = inspect(design, site_scenes.drifted(capture(spec, seed))).report
         seconds = time.perf_counter() - started
-        wanted = _expected(requests, report) if case == "defects" else set()
+        required, allowed = expected_issues(requests if case == "defects" else [], spec, report)
         found = {issue["key"] for issue in report["issues"]}
         rows.append({"layout": layout, "size_m": size_m, "seed": seed, "case": case, "bars": len(design["bars"]),
-                     "false": sorted(found - wanted), "missed": sorted(wanted - found),
+                     "false": sorted(found - allowed), "missed": sorted(required - found),
+                     "as_built_out_of_tolerance": sorted(k for k in required if k.startswith("spacing")),
                      "spacings_measured": sum(s["measured_mm"] is not None for s in report["spacings"]),
                      "spacings": len(report["spacings"]), "registered": report["registration"]["registered"],
                      "warnings": report["warnings"], "seconds": seconds, "peak_mb": peak_rss_mb()})
@@ -100,15 +124,20 @@ def site_report(result: dict) -> str:
     lines = ["", f"## Inspection at site size: false alarms and missed defects (site, size {result['size']})", "",
              (f"Scenes inspected {result['workers']} at once, one per core: the seconds are each inspection's own "
               "wall time with the others running." if result["workers"] > 1 else "Scenes inspected one at a time."), "",
-             "| scene | case | seeds | bars | false issues (worst seed) | missed defects | spacings measured "
-             "| warnings | seconds (mean / worst) | peak memory |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "A false issue is one the scene's truth does not hold; a missed one, a true issue not reported: the "
+             "injected defects, and any spacing the as-built itself holds out of tolerance (the deviations of "
+             f"neighbouring bars add up), each by over {JUDGEMENT_MM:g} mm (nearer the limit, either verdict stands).",
+             "",
+             "| scene | case | seeds | bars | true issues | false issues (worst seed) | missed issues | spacings measured "
+             "| warnings | seconds (mean / worst) | peak memory |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for layout, size_m in dict.fromkeys((r["layout"], r["size_m"]) for r in rows):
         for case in ("clean", "defects"):
             group = [r for r in rows if (r["layout"], r["size_m"], r["case"]) == (layout, size_m, case)]
             if not group:
                 continue
             false = [len(r["false"]) for r in group]
-            lines.append(f"| {_scene_name(layout, size_m)} | {case} | {len(group)} | {group[0]['bars']} | "
+            true = sum(len(r["as_built_out_of_tolerance"]) + 2 * (case == "defects") for r in group)
+            lines.append(f"| {_scene_name(layout, size_m)} | {case} | {len(group)} | {group[0]['bars']} | {true} | "
                          f"{sum(false)} ({max(false)}) | {sum(len(r['missed']) for r in group)} | "
                          f"{sum(r['spacings_measured'] for r in group)} of {sum(r['spacings'] for r in group)} | "
                          f"{sum(len(r['warnings']) for r in group)} | "
@@ -117,7 +146,7 @@ def site_report(result: dict) -> str:
     wrong = [r for r in rows if r["false"] or r["missed"]]
     lines += [""] + ([f"- {_scene_name(r['layout'], r['size_m'])}, seed {r['seed']}, {r['case']}: false "
                       f"{', '.join(r['false']) or '-'}; missed {', '.join(r['missed']) or '-'}." for r in wrong]
-                     or [f"Every scene gave exactly its injected defects: no false issue in {len(rows)} inspections."])
+                     or [f"Every scene gave exactly its true issues: none false and none missed in {len(rows)} inspections."])
     return "\n".join(lines) + "\n"
 
 

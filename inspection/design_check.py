@@ -317,7 +317,7 @@ def _measure_line(line_id: int, pts: np.ndarray, candidates) -> MeasuredLine | N
     return MeasuredLine(line_id, len(pts), piece, measured)
 
 
-def _design_pieces(models) -> list[spacing.Piece]:
+def design_pieces(models) -> list[spacing.Piece]:
     """Each design bar's straight runs: its centreline cut where it turns by more than
     RUN_TURN_DEG (a tie's corners), so a gently bowed bar stays one run, as it stays one line."""
     pieces = []
@@ -350,7 +350,7 @@ def _turn_deg(a0, a1, b0, b1) -> float:
 
 def _match(lines: list[MeasuredLine], models, max_distance: float) -> None:
     """Each line to the design bar whose parallel pieces its centreline runs closest to (vote over stations)."""
-    pieces = _design_pieces(models)
+    pieces = design_pieces(models)
     if not pieces:
         return
     starts = np.array([p.start for p in pieces])
@@ -455,30 +455,40 @@ def _series_of(designation: str) -> list[tuple[str, float]]:
             if (name.startswith(prefix) and (prefix == "CNS" or not name.startswith("CNS")))]
 
 
+def designed_spacings(models) -> dict[tuple[int, int], tuple[str, float]]:
+    """(kind, spacing in m) per pair of neighbouring bars of one role set: what a report's spacings are
+    judged against, and (of an as-built's bar models) what they truly are."""
+    by_id = {m.id: m for m in models}
+    pieces = design_pieces(models)
+    designed = {}
+    for roles in SPACED_ROLE_SETS:
+        kind = "tie" if roles == TIE_ROLES else "bar"
+        for pair, value in spacing.bar_spacings([p for p in pieces if by_id[p.owner].role in roles]).items():
+            designed[pair] = (kind, value)
+    return designed
+
+
 def _spacing_results(models, lines: list[MeasuredLine], tolerances: Tolerances) -> list[dict]:
     by_id = {m.id: m for m in models}
-    pieces = _design_pieces(models)
     results = []
-    for roles in SPACED_ROLE_SETS:
-        designed = spacing.bar_spacings([p for p in pieces if by_id[p.owner].role in roles])
-        kind = "tie" if roles == TIE_ROLES else "bar"
-        for (a, b), design_m in designed.items():
-            member_mm = _member_size_mm(by_id[a]) if kind == "tie" else 0.0
-            tolerance_mm = tolerances.spacing_tolerance_mm(design_m * 1000, kind, member_mm)
-            lines_a, lines_b = [l for l in lines if l.bar == a], [l for l in lines if l.bar == b]
-            found = spacing.measured_spacing([l.piece for l in lines_a], [l.piece for l in lines_b])
-            record = {"bars": [a, b], "kind": kind, "design_mm": round(design_m * 1000, 2),
-                      "tolerance_mm": round(tolerance_mm, 2), "lines": [[l.id for l in lines_a],
-                                                                        [l.id for l in lines_b]]}
-            if found is None:
-                record.update(measured_mm=None, error_mm=None, overlap_m=None, status="not_measured")
-            else:
-                measured_mm = round(found[0] * 1000, 2)
-                # Judged on the values the report prints, so a spacing shown at the limit is within it.
-                error_mm = round(measured_mm - record["design_mm"], 2)
-                record.update(measured_mm=measured_mm, error_mm=error_mm, overlap_m=round(found[1], 3),
-                              status="ok" if abs(error_mm) <= record["tolerance_mm"] else "out_of_tolerance")
-            results.append(record)
+    for (a, b), (kind, design_m) in designed_spacings(models).items():
+        member_mm = _member_size_mm(by_id[a]) if kind == "tie" else 0.0
+        tolerance_mm = tolerances.spacing_tolerance_mm(design_m * 1000, kind, member_mm)
+        lines_a, lines_b = [l for l in lines if l.bar == a], [l for l in lines if l.bar == b]
+        towards = np.mean(by_id[b].points, axis=0) - np.mean(by_id[a].points, axis=0)  # where b lies from a
+        found = spacing.measured_spacing([l.piece for l in lines_a], [l.piece for l in lines_b], towards)
+        record = {"bars": [a, b], "kind": kind, "design_mm": round(design_m * 1000, 2),
+                  "tolerance_mm": round(tolerance_mm, 2), "lines": [[l.id for l in lines_a],
+                                                                    [l.id for l in lines_b]]}
+        if found is None:
+            record.update(measured_mm=None, error_mm=None, overlap_m=None, status="not_measured")
+        else:
+            measured_mm = round(found[0] * 1000, 2)
+            # Judged on the values the report prints, so a spacing shown at the limit is within it.
+            error_mm = round(measured_mm - record["design_mm"], 2)
+            record.update(measured_mm=measured_mm, error_mm=error_mm, overlap_m=round(found[1], 3),
+                          status="ok" if abs(error_mm) <= record["tolerance_mm"] else "out_of_tolerance")
+        results.append(record)
     return results
 
 

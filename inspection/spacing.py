@@ -44,8 +44,10 @@ def spacing(a: Piece, b: Piece) -> float | None:
     return None if found is None else found[0]
 
 
-def spacing_and_overlap(a: Piece, b: Piece) -> tuple[float, float] | None:
-    """(spacing, length of the overlap it was measured over), or None as for ``spacing``."""
+def spacing_and_overlap(a: Piece, b: Piece, towards: np.ndarray | None = None) -> tuple[float, float] | None:
+    """(spacing, length of the overlap it was measured over), or None as for ``spacing``.
+    ``towards``: the direction the designed neighbour lies in; pieces offset more than
+    TOWARDS_DEG from it are not neighbours (a tie's side and the next tie's opposite side)."""
     if abs(a.direction @ b.direction) < np.cos(np.radians(PARALLEL_DEG)):
         return None
     mean = a.direction + np.sign(a.direction @ b.direction) * b.direction
@@ -58,7 +60,20 @@ def spacing_and_overlap(a: Piece, b: Piece) -> tuple[float, float] | None:
     stations = np.linspace(low, high, max(2, int((high - low) / STATION_M) + 1))
     offset = _point_at(b, axis, stations) - _point_at(a, axis, stations)
     across = offset - np.outer(offset @ axis, axis)
+    if towards is not None and not _lies_towards(across.mean(0), towards, axis):
+        return None
     return float(np.linalg.norm(across, axis=1).mean()), float(high - low)
+
+
+TOWARDS_DEG = 45.0
+
+
+def _lies_towards(across: np.ndarray, towards: np.ndarray, axis: np.ndarray) -> bool:
+    wanted = towards - (towards @ axis) * axis
+    if np.linalg.norm(wanted) < 1e-9 or np.linalg.norm(across) < 1e-9:
+        return True
+    cosine = abs(across @ wanted) / (np.linalg.norm(across) * np.linalg.norm(wanted))
+    return cosine >= np.cos(np.radians(TOWARDS_DEG))
 
 
 def _point_at(piece: Piece, axis: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -132,16 +147,19 @@ def mean_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> float | None:
     return None if found is None else found[0]
 
 
-def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> tuple[float, float] | None:
+def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece],
+                     towards: np.ndarray | None = None) -> tuple[float, float] | None:
     """(spacing, overlap length it rests on) of two bars from their pieces (measured lines).
 
     Pieces are paired with their counterparts, both ways: the nearest parallel piece among those
     overlapping it over at least half the longest overlap (a bar's long line, not a short stray line
     beside it, which the plain nearest piece let win by 3-6 mm), and only where each is the other's
     counterpart: a tie whose front side went unseen would otherwise pair the next tie's front with
-    its back, 400 mm off.  The spacing is the overlap-weighted median over the pairs."""
-    forward = {i: _counterpart(a, pieces_b) for i, a in enumerate(pieces_a)}
-    backward = {j: _counterpart(b, pieces_a) for j, b in enumerate(pieces_b)}
+    its back, 400 mm off.  ``towards``: where the designed neighbour lies (spacing_and_overlap), which
+    leaves out a tie's side paired with the next tie's opposite side where neither tie's near side was
+    seen.  The spacing is the overlap-weighted median over the pairs."""
+    forward = {i: _counterpart(a, pieces_b, towards) for i, a in enumerate(pieces_a)}
+    backward = {j: _counterpart(b, pieces_a, towards) for j, b in enumerate(pieces_b)}
     pairs = [found for i, (j, found) in forward.items() if j is not None and backward[j][0] == i]
     if not pairs:
         return None
@@ -149,9 +167,10 @@ def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece]) -> tuple[floa
     return _weighted_median(values, weights), float(weights.sum())
 
 
-def _counterpart(piece: Piece, others: list[Piece]) -> tuple[int | None, tuple[float, float] | None]:
+def _counterpart(piece: Piece, others: list[Piece],
+                 towards: np.ndarray | None) -> tuple[int | None, tuple[float, float] | None]:
     """(index, (spacing, overlap)) of ``piece``'s counterpart among ``others``, or (None, None)."""
-    found = [(k, f) for k, other in enumerate(others) if (f := spacing_and_overlap(piece, other)) is not None]
+    found = [(k, f) for k, other in enumerate(others) if (f := spacing_and_overlap(piece, other, towards)) is not None]
     if not found:
         return None, None
     longest = max(overlap for _, (_, overlap) in found)

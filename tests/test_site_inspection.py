@@ -72,14 +72,15 @@ def test_the_site_benchmark_report_says_what_its_rows_hold():
     from rebar_synth.bench.site_suite import site_report
 
     row = {"layout": "slab", "size_m": 3.0, "seed": 0, "bars": 42, "spacings_measured": 40, "spacings": 40,
-           "registered": True, "warnings": [], "seconds": 60.0, "peak_mb": 900.0}
+           "registered": True, "warnings": [], "seconds": 60.0, "peak_mb": 900.0, "as_built_out_of_tolerance": []}
     clean = site_report({"size": "quick", "workers": 2, "rows": [row | {"case": "clean", "false": [], "missed": []},
                                                                    row | {"case": "defects", "false": [], "missed": []}]})
-    assert "| slab 3 m x 3 m | clean | 1 | 42 | 0 (0) | 0 | 40 of 40 |" in clean
-    assert "no false issue in 2 inspections" in clean and "2 at once" in clean
+    assert "| slab 3 m x 3 m | clean | 1 | 42 | 0 | 0 (0) | 0 | 40 of 40 |" in clean
+    assert "| slab 3 m x 3 m | defects | 1 | 42 | 2 | 0 (0) | 0 | 40 of 40 |" in clean
+    assert "none false and none missed in 2 inspections" in clean and "2 at once" in clean
     column = row | {"layout": "column", "case": "clean", "false": ["missing:7"], "missed": []}
     wrong = site_report({"size": "quick", "workers": 1, "rows": [column]})
-    assert "| column 3 m tall | clean | 1 | 42 | 1 (1) |" in wrong
+    assert "| column 3 m tall | clean | 1 | 42 | 0 | 1 (1) |" in wrong
     assert "column 3 m tall, seed 0, clean: false missing:7; missed -." in wrong
 
 
@@ -97,7 +98,8 @@ def test_a_site_column_gives_exactly_its_injected_defects_and_no_splice_reported
     report = design_check.inspect(design, points).report
     moved, resized, missing = (r["bar"] for r in requests)
     keys = sorted(issue["key"] for issue in report["issues"])
-    assert keys == sorted(site_suite._expected(requests, report)), [i["message"] for i in report["issues"]]
+    required, allowed = site_suite.expected_issues(requests, defects.apply(as_built, requests), report)
+    assert required <= set(keys) <= allowed, [i["message"] for i in report["issues"]]
     assert f"spacing:{moved}-{moved + 1}" in keys and f"missing:{missing}" in keys and f"diameter:{resized}" in keys
     states = {bar["id"]: bar for bar in report["bars"]}
     assert states[missing]["steel_share"] < 0.5  # measured 0.36: its splice's and ties' contact lines
