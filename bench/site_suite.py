@@ -62,8 +62,21 @@ def expected_issues(requests: list[dict], case_spec: dict, report: dict) -> tupl
     open either way: a measurement a millimetre off cannot be held to it."""
     required = {f"diameter:{requests[1]['bar']}", f"missing:{requests[2]['bar']}"} if requests else set()
     allowed = set(required)
+    for item, true_mm in as_built_spacings(case_spec, report):
+        error_mm = abs(true_mm - item["design_mm"])
+        a, b = item["bars"]
+        if error_mm > item["tolerance_mm"] + JUDGEMENT_MM:
+            required.add(f"spacing:{a}-{b}")
+        if error_mm > item["tolerance_mm"] - JUDGEMENT_MM:
+            allowed.add(f"spacing:{a}-{b}")
+    return required, allowed
+
+
+def as_built_spacings(case_spec: dict, report: dict) -> list[tuple[dict, float]]:
+    """(the report's spacing record, its true as-built value in mm) for each designed pair still built."""
     truth = designed_spacings(bar_models(case_spec))
     built = {m.id: m for m in bar_models(case_spec)}
+    out = []
     for item in report["spacings"]:
         a, b = item["bars"]
         if a not in built or b not in built:
@@ -71,14 +84,9 @@ def expected_issues(requests: list[dict], case_spec: dict, report: dict) -> tupl
         # A pair the as-built's own neighbour graph does not hold (a tie moved past its neighbour's
         # neighbour) is measured between the two bars directly.
         true_m = truth[(a, b)][1] if (a, b) in truth else spacing.mean_spacing(*(design_pieces([built[k]]) for k in (a, b)))
-        if true_m is None:
-            continue
-        error_mm = abs(true_m * 1000 - item["design_mm"])
-        if error_mm > item["tolerance_mm"] + JUDGEMENT_MM:
-            required.add(f"spacing:{a}-{b}")
-        if error_mm > item["tolerance_mm"] - JUDGEMENT_MM:
-            allowed.add(f"spacing:{a}-{b}")
-    return required, allowed
+        if true_m is not None:
+            out.append((item, true_m * 1000))
+    return out
 
 
 JUDGEMENT_MM = 2.0
@@ -110,7 +118,10 @@ def _one_scene(layout: str, size_m: float, seed: int) -> list[dict]:
         seconds = time.perf_counter() - started
         required, allowed = expected_issues(requests if case == "defects" else [], spec, report)
         found = {issue["key"] for issue in report["issues"]}
+        against_truth = {f"spacing:{item['bars'][0]}-{item['bars'][1]}": round(item["measured_mm"] - true_mm, 2)
+                         for item, true_mm in as_built_spacings(spec, report) if item["measured_mm"] is not None}
         rows.append({"layout": layout, "size_m": size_m, "seed": seed, "case": case, "bars": len(design["bars"]),
+                     "spacing_error_mm": against_truth,
                      "false": sorted(found - allowed), "missed": sorted(required - found),
                      "as_built_out_of_tolerance": sorted(k for k in required if k.startswith("spacing")),
                      "spacings_measured": sum(s["measured_mm"] is not None for s in report["spacings"]),
@@ -128,8 +139,11 @@ def site_report(result: dict) -> str:
              "injected defects, and any spacing the as-built itself holds out of tolerance (the deviations of "
              f"neighbouring bars add up), each by over {JUDGEMENT_MM:g} mm (nearer the limit, either verdict stands).",
              "",
+             "Spacing error: the measured spacing less the as-built's own, over every measured spacing.",
+             "",
              "| scene | case | seeds | bars | true issues | false issues (worst seed) | missed issues | spacings measured "
-             "| warnings | seconds (mean / worst) | peak memory |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| spacing error median / p95 / max mm | warnings | seconds (mean / worst) | peak memory |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for layout, size_m in dict.fromkeys((r["layout"], r["size_m"]) for r in rows):
         for case in ("clean", "defects"):
             group = [r for r in rows if (r["layout"], r["size_m"], r["case"]) == (layout, size_m, case)]
@@ -137,17 +151,27 @@ def site_report(result: dict) -> str:
                 continue
             false = [len(r["false"]) for r in group]
             true = sum(len(r["as_built_out_of_tolerance"]) + 2 * (case == "defects") for r in group)
+            errors = np.abs([e for r in group for e in r["spacing_error_mm"].values()])
             lines.append(f"| {_scene_name(layout, size_m)} | {case} | {len(group)} | {group[0]['bars']} | {true} | "
                          f"{sum(false)} ({max(false)}) | {sum(len(r['missed']) for r in group)} | "
                          f"{sum(r['spacings_measured'] for r in group)} of {sum(r['spacings'] for r in group)} | "
-                         f"{sum(len(r['warnings']) for r in group)} | "
+                         + (f"{np.median(errors):.1f} / {np.percentile(errors, 95):.1f} / {errors.max():.1f} | "
+                            if len(errors) else "- | ")
+                         + f"{sum(len(r['warnings']) for r in group)} | "
                          f"{np.mean([r['seconds'] for r in group]):.0f} / {max(r['seconds'] for r in group):.0f} | "
                          f"{max(r['peak_mb'] for r in group):,.0f} MiB |")
     wrong = [r for r in rows if r["false"] or r["missed"]]
     lines += [""] + ([f"- {_scene_name(r['layout'], r['size_m'])}, seed {r['seed']}, {r['case']}: false "
-                      f"{', '.join(r['false']) or '-'}; missed {', '.join(r['missed']) or '-'}." for r in wrong]
+                      f"{', '.join(_with_error(k, r) for k in r['false']) or '-'}; missed "
+                      f"{', '.join(_with_error(k, r) for k in r['missed']) or '-'}." for r in wrong]
                      or [f"Every scene gave exactly its true issues: none false and none missed in {len(rows)} inspections."])
     return "\n".join(lines) + "\n"
+
+
+def _with_error(key: str, row: dict) -> str:
+    """An issue key, and for a measured spacing how far the measurement lies from the as-built's own."""
+    error = row["spacing_error_mm"].get(key)
+    return key if error is None else f"{key} ({error:+.1f} mm against the as-built)"
 
 
 def _scene_name(layout: str, size_m: float) -> str:

@@ -370,6 +370,24 @@ def _match(lines: list[MeasuredLine], models, max_distance: float) -> None:
         typical = float(np.median(distance[np.arange(n), nearest][votes == winner]))
         if typical <= max_distance:
             line.bar, line.match_distance_mm = winner, round(typical * 1000, 2)
+    _drop_lines_beside_their_bar(lines, {m.id: m for m in models})
+
+
+def _drop_lines_beside_their_bar(lines: list[MeasuredLine], by_id: dict) -> None:
+    """Unmatch a line that lies off its bar by two bar diameters more than the bar's other lines do
+    (their points-weighted median): a bar's pieces lie on one line, so it is something else, such
+    as a fit across two neighbours' points on a site slab, which paired with the next bar's line
+    took the spacing 30-40 mm off."""
+    for bar in {line.bar for line in lines if line.bar is not None}:
+        mine = [line for line in lines if line.bar == bar]
+        if len(mine) < 2:
+            continue
+        order = np.argsort([line.match_distance_mm for line in mine])
+        weights = np.cumsum([mine[k].points for k in order])
+        typical = mine[order[np.searchsorted(weights, weights[-1] / 2)]].match_distance_mm
+        for line in mine:
+            if line.match_distance_mm > typical + 4000 * by_id[bar].radius:
+                line.bar, line.match_distance_mm = None, None
 
 
 def _point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

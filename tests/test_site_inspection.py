@@ -72,16 +72,17 @@ def test_the_site_benchmark_report_says_what_its_rows_hold():
     from rebar_synth.bench.site_suite import site_report
 
     row = {"layout": "slab", "size_m": 3.0, "seed": 0, "bars": 42, "spacings_measured": 40, "spacings": 40,
-           "registered": True, "warnings": [], "seconds": 60.0, "peak_mb": 900.0, "as_built_out_of_tolerance": []}
+           "registered": True, "warnings": [], "seconds": 60.0, "peak_mb": 900.0, "as_built_out_of_tolerance": [],
+           "spacing_error_mm": {"spacing:1-2": 0.5, "spacing:7-8": -2.5}}
     clean = site_report({"size": "quick", "workers": 2, "rows": [row | {"case": "clean", "false": [], "missed": []},
                                                                    row | {"case": "defects", "false": [], "missed": []}]})
-    assert "| slab 3 m x 3 m | clean | 1 | 42 | 0 | 0 (0) | 0 | 40 of 40 |" in clean
+    assert "| slab 3 m x 3 m | clean | 1 | 42 | 0 | 0 (0) | 0 | 40 of 40 | 1.5 / 2.4 / 2.5 |" in clean
     assert "| slab 3 m x 3 m | defects | 1 | 42 | 2 | 0 (0) | 0 | 40 of 40 |" in clean
     assert "none false and none missed in 2 inspections" in clean and "2 at once" in clean
-    column = row | {"layout": "column", "case": "clean", "false": ["missing:7"], "missed": []}
+    column = row | {"layout": "column", "case": "clean", "false": ["missing:7", "spacing:7-8"], "missed": []}
     wrong = site_report({"size": "quick", "workers": 1, "rows": [column]})
-    assert "| column 3 m tall | clean | 1 | 42 | 0 | 1 (1) |" in wrong
-    assert "column 3 m tall, seed 0, clean: false missing:7; missed -." in wrong
+    assert "| column 3 m tall | clean | 1 | 42 | 0 | 2 (2) |" in wrong
+    assert "column 3 m tall, seed 0, clean: false missing:7, spacing:7-8 (-2.5 mm against the as-built); missed -." in wrong
 
 
 def test_a_site_column_gives_exactly_its_injected_defects_and_no_splice_reported_missing():
