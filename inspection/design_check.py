@@ -377,7 +377,7 @@ def _drop_lines_beside_their_bar(lines: list[MeasuredLine], by_id: dict) -> None
     """Unmatch a line that lies off its bar by two bar diameters more than the bar's other lines do
     (their points-weighted median): a bar's pieces lie on one line, so it is something else, such
     as a fit across two neighbours' points on a site slab, which paired with the next bar's line
-    took the spacing 30-40 mm off."""
+    took the spacing several centimetres off."""
     for bar in {line.bar for line in lines if line.bar is not None}:
         mine = [line for line in lines if line.bar == bar]
         if len(mine) < 2:
