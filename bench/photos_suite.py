@@ -49,6 +49,7 @@ class Size:
     views: int
     resolution: str
     tag_mm: float = TAG_MM
+    walk_step_mm: str = "loop"  # all the way round; tiny's 12 views walk a stretch, too few to go round
 
 
 SIZES = {
@@ -56,7 +57,7 @@ SIZES = {
     "quick": Size((("slab", ()), ("column", ("--param", "height_m=1.2"))), (0,), 60, "960x720"),
     "tiny": Size((("slab", ("--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false", "--param",
                             "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--distance", "0.5-0.6")),),
-                 (1,), 12, "320x240", 150.0),
+                 (1,), 12, "320x240", 150.0, "75"),
 }
 
 
@@ -74,7 +75,7 @@ def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> d
     row = {"layout": layout, "seed": seed}
     capture = root / "capture"
     metrics = run_sample(["--layout", layout, "--seed", str(seed), "--mode", "depth", "--images", "--views",
-                          str(size.views), "--sampler", "walk", "--walk-step-mm", "loop",
+                          str(size.views), "--sampler", "walk", "--walk-step-mm", size.walk_step_mm,
                           "--resolution", size.resolution, "--apriltag-mm", f"{size.tag_mm:g}", *extra], capture)
     if isinstance(metrics, str):
         return row | {"failed": f"render: {metrics}"}
