@@ -3,9 +3,10 @@ column heights.
 
 Each seed's scene (pipeline/site_scenes.py: a slab's 150 mm D13 grid or a column's D25 cage with D13
 ties, with realistic as-built deviations, a cheap cloud as a capture sees it, drifted 45 mm and 0.8
-degrees off the design) is inspected twice: clean, where every issue is a false alarm, and with a
-moved, a resized and a missing bar, where each of the issues they cause must be flagged and nothing
-else.  Time and peak memory of each inspection; the scenes run one per core at once.
+degrees off the design) is inspected twice: clean, and with a moved, a resized and a missing bar.
+Each report is judged against the case's truth (expected_issues): the defects, and any spacing the
+as-built itself holds out of tolerance, must be flagged, and nothing else.  Time and peak memory of
+each inspection; the scenes run one per core at once.
 """
 
 from __future__ import annotations
@@ -55,14 +56,16 @@ def _defects(design: dict) -> list[dict]:
     return [moved, {"type": "diameter", "bar": mains[1]}, {"type": "missing", "bar": mains[-2]}]
 
 
-def expected_issues(requests: list[dict], case_spec: dict, report: dict) -> tuple[set[str], set[str]]:
+def expected_issues(requests: list[dict], case_spec: dict, report: dict,
+                    truth: list[tuple[dict, float]] | None = None) -> tuple[set[str], set[str]]:
     """(the issues the scene truly has, those it may be given), from its truth: the resized and the
     missing bar, and every designed spacing whose as-built value (the case's own bars, defects and
     deviations included) is out of its tolerance.  A spacing within JUDGEMENT_MM of its limit is
-    open either way: a measurement a millimetre off cannot be held to it."""
+    open either way: a measurement a millimetre off cannot be held to it.  ``truth``: as_built_spacings
+    of the case, where the caller has them."""
     required = {f"diameter:{requests[1]['bar']}", f"missing:{requests[2]['bar']}"} if requests else set()
     allowed = set(required)
-    for item, true_mm in as_built_spacings(case_spec, report):
+    for item, true_mm in truth if truth is not None else as_built_spacings(case_spec, report):
         error_mm = abs(true_mm - item["design_mm"])
         a, b = item["bars"]
         if error_mm > item["tolerance_mm"] + JUDGEMENT_MM:
@@ -74,8 +77,9 @@ def expected_issues(requests: list[dict], case_spec: dict, report: dict) -> tupl
 
 def as_built_spacings(case_spec: dict, report: dict) -> list[tuple[dict, float]]:
     """(the report's spacing record, its true as-built value in mm) for each designed pair still built."""
-    truth = designed_spacings(bar_models(case_spec))
-    built = {m.id: m for m in bar_models(case_spec)}
+    models = bar_models(case_spec)
+    truth = designed_spacings(models)
+    built = {m.id: m for m in models}
     out = []
     for item in report["spacings"]:
         a, b = item["bars"]
@@ -116,10 +120,11 @@ def _one_scene(layout: str, size_m: float, seed: int) -> list[dict]:
         started = time.perf_counter()
         report = inspect(design, site_scenes.drifted(capture(spec, seed))).report
         seconds = time.perf_counter() - started
-        required, allowed = expected_issues(requests if case == "defects" else [], spec, report)
+        truth = as_built_spacings(spec, report)
+        required, allowed = expected_issues(requests if case == "defects" else [], spec, report, truth)
         found = {issue["key"] for issue in report["issues"]}
         against_truth = {f"spacing:{item['bars'][0]}-{item['bars'][1]}": round(item["measured_mm"] - true_mm, 2)
-                         for item, true_mm in as_built_spacings(spec, report) if item["measured_mm"] is not None}
+                         for item, true_mm in truth if item["measured_mm"] is not None}
         rows.append({"layout": layout, "size_m": size_m, "seed": seed, "case": case, "bars": len(design["bars"]),
                      "spacing_error_mm": against_truth,
                      "false": sorted(found - allowed), "missed": sorted(required - found),
