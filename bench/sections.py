@@ -19,7 +19,7 @@ from pathlib import Path
 
 from ..pipeline.runner import run_process
 
-SUITES = ("build", "sample", "sfm", "sweep", "inspect", "photos", "site", "tradeoffs", "scaleout")
+SUITES = ("build", "sample", "sfm", "front", "sweep", "inspect", "photos", "site", "tradeoffs", "scaleout")
 REPOSITORY = Path(__file__).resolve().parent.parent
 STAMP_PREFIX = "_Measured at commit "
 NO_STAMP = ("_This section carries no stamp: it was measured before sections were stamped, "

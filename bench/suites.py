@@ -11,15 +11,16 @@ import os
 from pathlib import Path
 
 from ..formats.staged import write_text
-from . import build_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, site_suite, tradeoffs
+from . import build_suite, front_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, site_suite, tradeoffs
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
-ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "photos", "site"))  # `--suite all`: these are their own runs
+ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "photos", "site"))  # `--suite all`: these are their own runs
 
 
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
-        scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full") -> None:
+        scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full",
+        front_size: str = "full") -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
@@ -29,6 +30,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         sections["sample"] = sample_suite.sample_report(sample_suite.run_sample_suite())
     if "sfm" in suites:
         sections["sfm"] = photogrammetry.sfm_report(photogrammetry.run_sfm_suite())
+    if "front" in suites:
+        sections["front"] = front_suite.front_report(front_suite.run_front_suite(front_size, out.parent / "benchmarks"))
     if "sweep" in suites:
         sections["sweep"] = photogrammetry.run_sweep_suite(out.parent / "benchmarks")
     if "inspect" in suites:

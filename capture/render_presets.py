@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..common.errors import UserError
 
@@ -44,6 +44,23 @@ def resolve(name: str, ribs_modelled: bool) -> str:
     if name != AUTO:
         return name
     return "standard" if ribs_modelled else "draft"
+
+
+MAX_SAMPLES = 4096
+
+
+def check_samples(samples: int | None) -> int | None:
+    if samples is not None and not 1 <= samples <= MAX_SAMPLES:
+        raise UserError(f"{samples} is not allowed; allowed: 1 to {MAX_SAMPLES} samples a pixel, or leave it out "
+                        "for the preset's", field="--samples")
+    return samples
+
+
+def of_capture(capture: dict) -> RenderPreset:
+    """The capture's preset, with its own sample count where it gives one (``capture.samples``)."""
+    chosen = preset(capture["preset"])
+    samples = check_samples(capture.get("samples"))
+    return chosen if samples is None else replace(chosen, samples=samples)
 
 
 def preset(name: str) -> RenderPreset:

@@ -380,8 +380,9 @@ def cmd_bench(args) -> int:
     from ..bench import suites  # the benchmarks are a leaf: see the module docstring
 
     chosen = suites.ALL if args.suite == "all" else (args.suite,)
-    if args.size and args.suite not in ("tradeoffs", "scaleout", "photos", "site"):
-        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, photos and site", field="--size")
+    if args.size and args.suite not in ("tradeoffs", "scaleout", "front", "photos", "site"):
+        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, front, photos and site",
+                        field="--size")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -393,10 +394,10 @@ def cmd_bench(args) -> int:
                    tradeoffs_size=args.size or "full", executor=executor)
         print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
         return 0
-    if args.suite in ("scaleout", "photos", "site"):
+    if args.suite in ("scaleout", "front", "photos", "site"):
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
                    scaleout_size=args.size or "full", photos_size=args.size or "full",
-                   site_size=args.size or "full")
+                   site_size=args.size or "full", front_size=args.size or "full")
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"

@@ -349,22 +349,23 @@ def _bench_command(commands) -> None:
     bench.add_argument("--benchmarks", type=Path, default=EXTENSION_DIR / "BENCHMARKS.md",
                        help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
     bench.add_argument("--repeats", type=int, default=3)
-    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "sweep", "inspect", "photos", "site",
-                                            "tradeoffs",
-                                            "scaleout"),
+    bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "front", "sweep", "inspect", "photos",
+                                            "site", "tradeoffs", "scaleout"),
                        default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
-                            "sfm: the photogrammetric sample on the slab default; sweep: where sfm-mvs fails; "
+                            "sfm: the photogrammetric sample on the slab default; front: its resolution, render samples and "
+                            "views against each other at equal time; sweep: where sfm-mvs fails; "
                             "inspect: segmentation, diameters and spacings against the truth; photos: reconstruct from "
                             "phone-like JPEGs, then inspect, no truth used; site: false alarms and missed defects on "
                             "3 m and 6 m slabs over 8 seeds; tradeoffs: speed "
                             "against accuracy over modes, presets, views and levels of detail; scaleout: samples "
-                            "per hour, local against Dask, 1 and 2 workers, projected to more (these four not in all)")
+                            "per hour, local against Dask, 1 and 2 workers, projected to more (these five not in all)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")
-    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, scaleout samples, or "
-                                                                        "photos and site scenes (default full)")
+    size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, scaleout samples, "
+                                                                        "front captures, or photos and site scenes "
+                                                                        "(default full)")
     _executor_arguments(bench, "with --suite tradeoffs: where its runs run")
 
 
@@ -425,6 +426,7 @@ def _capture_arguments(parser) -> None:
     parser.add_argument("--resolution", help="WxH in pixels (default 640x480)")
     parser.add_argument("--preset", choices=RENDER_PRESETS,
                         help="render preset (default auto: draft, or standard where ribs are modelled)")
+    parser.add_argument("--samples", type=int, help="Cycles samples a pixel (default: the preset's)")
     parser.add_argument("--sampler", default="auto", choices=("auto", *SAMPLERS),
                         help="camera sampler (default auto: lanes over a slab, orbit around a column, wall or beam)")
     parser.add_argument("--distance", help="camera distance in m, NEAR-FAR or one value "
@@ -492,7 +494,7 @@ def sample_options(args) -> SampleOptions:
                                            min_registered=args.min_registered, dense_backend=args.dense_backend,
                                            icp=args.icp)
     return SampleOptions(mode=args.mode, views=args.views, resolution=_resolution(args.resolution),
-                         preset=args.preset, sampler=args.sampler, distance_m=_distance(args.distance),
+                         preset=args.preset, samples=args.samples, sampler=args.sampler, distance_m=_distance(args.distance),
                          walk_step_mm=args.walk_step_mm,
                          images=args.images, image_format=args.image_format,
                          gsd_mm=getattr(args, "gsd_mm", None), apriltag_mm=args.apriltag_mm,
@@ -546,6 +548,7 @@ def forwarded_sample_arguments(args) -> list[str]:
     forwarded += [arg for p in args.param for arg in ("--param", p)]
     for flag, value in (("--distance", args.distance), ("--level-of-detail", args.level_of_detail),
                         ("--ground", args.ground), ("--lighting", args.lighting),
+                        ("--samples", None if args.samples is None else str(args.samples)),
                         ("--apriltag-mm", None if args.apriltag_mm is None else str(args.apriltag_mm)),
                         ("--hdri-dir", str(args.hdri_dir.resolve()) if args.hdri_dir else None)):
         if value is not None:

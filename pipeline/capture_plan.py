@@ -46,6 +46,8 @@ def prepare_spec(spec: dict, options,
                        "mode": options.mode}
     if settings.sampler == "walk":
         spec["capture"]["walk_step_mm"] = options.walk_step_mm
+    if options.samples is not None:
+        spec["capture"]["samples"] = options.samples
     if given:
         spec["capture"]["cameras"] = "given"
     finest = max(models, key=lambda k: k.fx)  # the level of detail the sharpest view resolves

@@ -60,6 +60,7 @@ class SampleOptions:
     views: int = 48
     resolution: tuple = (640, 480)
     preset: str = "auto"  # a render preset, or auto: from the level of detail (render_presets.resolve)
+    samples: int | None = None  # Cycles samples a pixel; None: the preset's
     sampler: str = "auto"  # a capture sampler, or auto: capture/cameras.py sampler_for
     distance_m: tuple | None = None
     walk_step_mm: float | str = cam.WALK_STEP_MM  # walk: path between frames, or "loop": the views spread round it
@@ -90,6 +91,7 @@ class SampleOptions:
         if self.apriltag_mm is not None and not 10.0 <= self.apriltag_mm <= 2000.0:
             raise UserError(f"{self.apriltag_mm:g} is not allowed; allowed: 10 to 2000 mm", field="--apriltag-mm")
         render_presets.check(self.preset)
+        render_presets.check_samples(self.samples)
         cam.check_walk_step(self.walk_step_mm)
         self.photogrammetry.check()
         return self
@@ -243,7 +245,7 @@ def _render_views_and_data(spec, options, intrinsics, poses, stage_dir, progress
         bpy.ops.wm.read_factory_settings(use_empty=True)
     build.build(spec, assets_dir=EXTENSION_DIR / "assets")
     scene = bpy.context.scene
-    device = render.configure(scene, intrinsics[0], render_presets.preset(spec["capture"]["preset"]), spec["seed"])
+    device = render.configure(scene, intrinsics[0], render_presets.of_capture(spec["capture"]), spec["seed"])
     cameras = render.place_cameras(scene, intrinsics, poses)
     tick = (lambda what: (lambda k: progress(f"{what} {k}/{len(poses)}"))) if progress else (lambda what: None)
     images = []

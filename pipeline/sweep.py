@@ -24,6 +24,7 @@ FACTORS = {
     "views": (lambda v: ["--views", v], "8,12,16,24,48,80"),
     "resolution": (lambda v: ["--resolution", v], "320x240,480x360,640x480"),
     "preset": (lambda v: ["--preset", v], "draft,standard"),
+    "samples": (lambda v: ["--samples", v], "2,4,8,16"),
     "distance": (lambda v: ["--distance", v], "0.4,0.6,0.8,1.0"),
     "spacing": (lambda v: ["--param", f"spacing_x_m={v}", "--param", f"spacing_y_m={v}"], "0.05,0.1,0.15,0.2,0.25"),
     "diameter": (lambda v: ["--param", f"designation_x={v}", "--param", f"designation_y={v}"], "D10,D16,D22,D32"),

@@ -1,0 +1,81 @@
+"""bench --suite front and --samples: real samples of the tests' small scene, at two render sample counts."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+from conftest import run_cli
+from rebar_synth.bench import front_suite
+from rebar_synth.bench.tradeoff_report import pareto
+from rebar_synth.capture import cameras as cam, render_presets
+
+
+@pytest.fixture(scope="module")
+def front(tmp_path_factory):
+    charts = tmp_path_factory.mktemp("front")
+    return front_suite.run_front_suite("tiny", charts), charts
+
+
+def test_every_capture_of_the_front_is_a_real_sample(front):
+    result, charts = front
+    rows = result["rows"]
+    assert [r["capture"].samples for r in rows] == [4, 8]
+    for r in rows:
+        assert r["status"] == "ok"
+        assert r["points"] > 10_000
+        assert 5.0 < r["bars_pct"] < 95.0  # the small scene keeps about 30 % of its bars at 320x240
+        assert r["render_s"] > 0 and r["total_s"] > r["render_s"]
+    assert (charts / "front_bars.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_report_prints_each_run_and_its_finding(front):
+    result, _ = front
+    report = front_suite.front_report(result)
+    for r in result["rows"]:
+        assert f"| {r['capture'].name} | {r['seed']} | ok |" in report
+        assert f"| {r['bars_pct']:.1f} |" in report
+    usable = sum(r["usable"] for r in result["rows"])
+    assert (f"none of the 2 runs was usable" in report) == (usable == 0)
+
+
+def test_the_finding_names_the_fastest_and_the_most_complete_of_the_usable_runs(front):
+    rows = copy.deepcopy(front[0]["rows"])
+    for r in rows:
+        r["usable"] = True
+    front_set = pareto(rows, "total_s", "bars_pct")
+    for r in rows:
+        r["on_front"] = r["run"] in front_set
+    finding = front_suite.front_finding(rows)
+    fastest = min(rows, key=lambda r: r["total_s"])
+    best = max(rows, key=lambda r: r["bars_pct"])
+    assert finding.startswith("2 of 2 runs usable")
+    assert f"the fastest, {fastest['capture'].name}, took {fastest['total_s']:.0f} s" in finding
+    assert f"the most complete, {best['capture'].name}" in finding
+    assert fastest["on_front"] and best["on_front"]
+
+
+def test_samples_are_recorded_in_the_spec_and_reach_cycles(tmp_path):
+    done = run_cli("sample", "--layout", "slab", "--param", "bars_x=3", "--param", "bars_y=3", "--mode", "mesh",
+                   "--views", "2", "--resolution", "64x48", "--samples", "3", "--out", str(tmp_path / "s"))
+    assert done.returncode == 0, done.stderr
+    capture = json.loads((tmp_path / "s" / "spec.json").read_text())["capture"]
+    assert capture["samples"] == 3 and capture["preset"] == "draft"
+    import bpy
+    from rebar_synth.scene import render
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    render.configure(bpy.context.scene, cam.phone_intrinsics(64, 48), render_presets.of_capture(capture), 0)
+    assert bpy.context.scene.cycles.samples == 3
+    render.configure(bpy.context.scene, cam.phone_intrinsics(64, 48), render_presets.of_capture({"preset": "draft"}), 0)
+    assert bpy.context.scene.cycles.samples == render_presets.PRESETS["draft"].samples
+
+
+def test_bad_samples_are_one_line_naming_the_flag(tmp_path):
+    done = run_cli("sample", "--mode", "mesh", "--samples", "0", "--out", str(tmp_path / "s"))
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "error: --samples: 0 is not allowed; allowed: 1 to 4096 samples a pixel, or leave it out for the preset's"]
+    assert not (tmp_path / "s").exists()
