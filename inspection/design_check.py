@@ -35,6 +35,9 @@ MIN_PIECE_M = 0.05
 RUN_TURN_DEG = 5.0
 SAME_SIZE_MM = 1.0  # JIS D29 (28.6) and CNS D29 (28.7) are one size
 MATCH_STATION_M = 0.02
+# of a line's stations that must lie nearest its bar: a line runs along one bar (a fit that crosses
+# several bars' points at a slant, as segmentation made once on a 6 m slab, runs along none)
+MIN_VOTE_SHARE = 0.5
 # Of the points the segmenter calls rebar, this share within IN_FRAME_M of a design bar: the scan is in
 # the design's frame already.  Rebar points, not all points: a photogrammetric scan is mostly ground.
 # Below IN_FRAME_SHARE auto registers; the registered frame is kept only where it puts clearly more rebar on
@@ -353,41 +356,57 @@ def _match(lines: list[MeasuredLine], models, max_distance: float) -> None:
     pieces = design_pieces(models)
     if not pieces:
         return
-    starts = np.array([p.start for p in pieces])
-    ends = np.array([p.end for p in pieces])
-    owners = np.array([p.owner for p in pieces])
-    directions = np.array([p.direction for p in pieces])
     for line in lines:
-        n = max(2, int(line.piece.length / MATCH_STATION_M))
-        stations = line.piece.start + np.outer(np.linspace(0, 1, n), line.piece.end - line.piece.start)
-        parallel = np.abs(directions @ line.piece.direction) > np.cos(np.radians(spacing.PARALLEL_DEG))
-        if not parallel.any():
-            continue
-        distance = _point_segment_distance(stations, starts[parallel], ends[parallel])
-        nearest = distance.argmin(1)
-        votes = owners[parallel][nearest]
-        winner = int(np.bincount(votes).argmax())
-        typical = float(np.median(distance[np.arange(n), nearest][votes == winner]))
-        if typical <= max_distance:
-            line.bar, line.match_distance_mm = winner, round(typical * 1000, 2)
+        _match_line(line, pieces, max_distance)
     _drop_lines_beside_their_bar(lines, {m.id: m for m in models})
+    _match_moved_bars(lines, pieces, max_distance)
+
+
+def _match_line(line: MeasuredLine, pieces: list[spacing.Piece], max_distance: float) -> None:
+    """``line`` to the owner of ``pieces`` it runs closest to, where that is within ``max_distance``."""
+    parallel = [p for p in pieces if abs(p.direction @ line.piece.direction) > np.cos(np.radians(spacing.PARALLEL_DEG))]
+    if not parallel:
+        return
+    n = max(2, int(line.piece.length / MATCH_STATION_M))
+    stations = line.piece.start + np.outer(np.linspace(0, 1, n), line.piece.end - line.piece.start)
+    distance = _point_segment_distance(stations, np.array([p.start for p in parallel]), np.array([p.end for p in parallel]))
+    nearest = distance.argmin(1)
+    votes = np.array([p.owner for p in parallel])[nearest]
+    counts = np.bincount(votes)
+    winner = int(counts.argmax())
+    typical = float(np.median(distance[np.arange(n), nearest][votes == winner]))
+    if typical <= max_distance and counts[winner] >= MIN_VOTE_SHARE * n:
+        line.bar, line.match_distance_mm = winner, round(typical * 1000, 2)
+
+
+def _match_moved_bars(lines: list[MeasuredLine], pieces: list[spacing.Piece], max_distance: float) -> None:
+    """Lines left unmatched, each to the nearest bar within reach that no line matched.
+
+    A bar moved past half its spacing (a tie slid along the column) lies nearer its neighbour's place
+    than its own, and the neighbour's own lines hold that place, so its lines were dropped there.  A
+    bar that is truly missing has no steel near its place to give it a line.
+    """
+    held = {line.bar for line in lines if line.bar is not None}
+    free = [p for p in pieces if p.owner not in held]
+    if not free:
+        return
+    for line in lines:
+        if line.bar is None:
+            _match_line(line, free, max_distance)
 
 
 def _drop_lines_beside_their_bar(lines: list[MeasuredLine], by_id: dict) -> None:
-    """Unmatch a line that lies off its bar by two bar diameters more than the bar's other lines do
-    (their points-weighted median): a bar's pieces lie on one line, so it is something else, such
-    as a fit across two neighbours' points on a site slab, which paired with the next bar's line
-    took the spacing several centimetres off."""
+    """Unmatch the lines of a bar that lie two bar diameters or more farther off it than its nearest
+    lines, and everything farther still: a bar's pieces lie on one line, so those are something else.
+    On a site slab that was a fit across two neighbours' points, which paired with the next bar's
+    line took the spacing several centimetres off; on a column, a tie slid past half its spacing,
+    whose lines outnumbered the neighbour's own."""
     for bar in {line.bar for line in lines if line.bar is not None}:
-        mine = [line for line in lines if line.bar == bar]
-        if len(mine) < 2:
-            continue
-        order = np.argsort([line.match_distance_mm for line in mine])
-        weights = np.cumsum([mine[k].points for k in order])
-        typical = mine[order[np.searchsorted(weights, weights[-1] / 2)]].match_distance_mm
-        for line in mine:
-            if line.match_distance_mm > typical + 4000 * by_id[bar].radius:
-                line.bar, line.match_distance_mm = None, None
+        mine = sorted((line for line in lines if line.bar == bar), key=lambda line: line.match_distance_mm)
+        gaps = np.diff([line.match_distance_mm for line in mine])
+        beyond = np.flatnonzero(gaps >= 4000 * by_id[bar].radius)
+        for line in mine[beyond[0] + 1:] if len(beyond) else []:
+            line.bar, line.match_distance_mm = None, None
 
 
 def _point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

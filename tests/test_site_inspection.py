@@ -109,3 +109,23 @@ def test_a_site_column_gives_exactly_its_injected_defects_and_no_splice_reported
     assert all(bar["steel_share"] > 0.9 for bar in splices if bar["status"] == "unresolved")
     tie_spacings = [s for s in report["spacings"] if s["kind"] == "tie" and s["status"] == "ok"]
     assert len(tie_spacings) >= 15 and max(abs(s["error_mm"]) for s in tie_spacings) < 25
+
+
+def test_a_tie_moved_past_half_its_spacing_is_found_moved_not_missing():
+    """A tie slid 90 mm along a column at 150 mm lies nearer its neighbour's place than its own.  The
+    neighbour's own lines hold that place, so its lines are dropped there; they then go to the one
+    bar near them that no line matched, and both its spacings are reported instead of a missing tie."""
+    design, as_built = site_scenes.site_column(3.0, 0)
+    ties = sorted((b for b in design["bars"] if b["role"] == "tie"), key=lambda b: b["centerline_m"][0][2])
+    moved = ties[len(ties) // 2]["id"]
+    requests = [{"type": "tie", "bar": moved, "by_m": 0.09}]
+    points = site_scenes.drifted(site_scenes.cloud_from_around(defects.apply(as_built, requests), 0))
+    report = design_check.inspect(design, points).report
+    states = {bar["id"]: bar for bar in report["bars"]}
+    assert states[moved]["status"] == "ok" and states[moved]["lines"]
+    pairs = {tuple(s["bars"]): s for s in report["spacings"]}
+    below, above = pairs[(moved - 1, moved)], pairs[(moved, moved + 1)]
+    assert below["status"] == above["status"] == "out_of_tolerance"
+    assert below["error_mm"] == pytest.approx(90, abs=15) and above["error_mm"] == pytest.approx(-90, abs=15)
+    keys = {issue["key"] for issue in report["issues"]}
+    assert f"missing:{moved}" not in keys
