@@ -35,9 +35,11 @@ MIN_PIECE_M = 0.05
 RUN_TURN_DEG = 5.0
 SAME_SIZE_MM = 1.0  # JIS D29 (28.6) and CNS D29 (28.7) are one size
 MATCH_STATION_M = 0.02
-# of a line's stations that must lie nearest its bar: a line runs along one bar (a fit that crosses
-# several bars' points at a slant, as segmentation made once on a 6 m slab, runs along none)
+# A line runs along one bar: this share of its stations lie nearest that bar, and their distances
+# to it spread over at most this many of its diameters (a fit that crosses several bars' points at
+# a slant, as segmentation made once on a 6 m slab, runs along none).
 MIN_VOTE_SHARE = 0.5
+MAX_SPREAD_DIAMETERS = 2.0
 # Of the points the segmenter calls rebar, this share within IN_FRAME_M of a design bar: the scan is in
 # the design's frame already.  Rebar points, not all points: a photogrammetric scan is mostly ground.
 # Below IN_FRAME_SHARE auto registers; the registered frame is kept only where it puts clearly more rebar on
@@ -356,14 +358,15 @@ def _match(lines: list[MeasuredLine], models, max_distance: float) -> None:
     pieces = design_pieces(models)
     if not pieces:
         return
+    radius = {m.id: m.radius for m in models}
     for line in lines:
-        _match_line(line, pieces, max_distance)
-    _drop_lines_beside_their_bar(lines, {m.id: m for m in models})
-    _match_moved_bars(lines, pieces, max_distance)
+        _match_line(line, pieces, radius, max_distance)
+    _drop_lines_beside_their_bar(lines, radius)
+    _match_moved_bars(lines, pieces, radius, max_distance)
 
 
-def _match_line(line: MeasuredLine, pieces: list[spacing.Piece], max_distance: float) -> None:
-    """``line`` to the owner of ``pieces`` it runs closest to, where that is within ``max_distance``."""
+def _match_line(line: MeasuredLine, pieces: list[spacing.Piece], radius: dict, max_distance: float) -> None:
+    """``line`` to the owner of ``pieces`` it runs along, where that lies within ``max_distance``."""
     parallel = [p for p in pieces if abs(p.direction @ line.piece.direction) > np.cos(np.radians(spacing.PARALLEL_DEG))]
     if not parallel:
         return
@@ -374,12 +377,15 @@ def _match_line(line: MeasuredLine, pieces: list[spacing.Piece], max_distance: f
     votes = np.array([p.owner for p in parallel])[nearest]
     counts = np.bincount(votes)
     winner = int(counts.argmax())
-    typical = float(np.median(distance[np.arange(n), nearest][votes == winner]))
-    if typical <= max_distance and counts[winner] >= MIN_VOTE_SHARE * n:
+    mine = distance[np.arange(n), nearest][votes == winner]
+    typical = float(np.median(mine))
+    runs_along = counts[winner] >= MIN_VOTE_SHARE * n and np.ptp(mine) <= MAX_SPREAD_DIAMETERS * 2 * radius[winner]
+    if typical <= max_distance and runs_along:
         line.bar, line.match_distance_mm = winner, round(typical * 1000, 2)
 
 
-def _match_moved_bars(lines: list[MeasuredLine], pieces: list[spacing.Piece], max_distance: float) -> None:
+def _match_moved_bars(lines: list[MeasuredLine], pieces: list[spacing.Piece], radius: dict,
+                      max_distance: float) -> None:
     """Lines left unmatched, each to the nearest bar within reach that no line matched.
 
     A bar moved past half its spacing (a tie slid along the column) lies nearer its neighbour's place
@@ -392,10 +398,10 @@ def _match_moved_bars(lines: list[MeasuredLine], pieces: list[spacing.Piece], ma
         return
     for line in lines:
         if line.bar is None:
-            _match_line(line, free, max_distance)
+            _match_line(line, free, radius, max_distance)
 
 
-def _drop_lines_beside_their_bar(lines: list[MeasuredLine], by_id: dict) -> None:
+def _drop_lines_beside_their_bar(lines: list[MeasuredLine], radius: dict) -> None:
     """Unmatch the lines of a bar that lie two bar diameters or more farther off it than its nearest
     lines, and everything farther still: a bar's pieces lie on one line, so those are something else.
     On a site slab that was a fit across two neighbours' points, which paired with the next bar's
@@ -404,7 +410,7 @@ def _drop_lines_beside_their_bar(lines: list[MeasuredLine], by_id: dict) -> None
     for bar in {line.bar for line in lines if line.bar is not None}:
         mine = sorted((line for line in lines if line.bar == bar), key=lambda line: line.match_distance_mm)
         gaps = np.diff([line.match_distance_mm for line in mine])
-        beyond = np.flatnonzero(gaps >= 4000 * by_id[bar].radius)
+        beyond = np.flatnonzero(gaps >= 4000 * radius[bar])
         for line in mine[beyond[0] + 1:] if len(beyond) else []:
             line.bar, line.match_distance_mm = None, None
 

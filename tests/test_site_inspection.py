@@ -129,3 +129,23 @@ def test_a_tie_moved_past_half_its_spacing_is_found_moved_not_missing():
     assert below["error_mm"] == pytest.approx(90, abs=15) and above["error_mm"] == pytest.approx(-90, abs=15)
     keys = {issue["key"] for issue in report["issues"]}
     assert f"missing:{moved}" not in keys
+
+
+def test_a_line_slanting_across_several_bars_matches_none_and_a_line_along_one_matches_it():
+    """On a 6 m slab segmentation once fitted one line slanting across four bars' points; matched by
+    the nearest station's vote, it was taken for a missing bar, and both its spacings went wrong."""
+    from rebar_synth.inspection import spacing
+    from rebar_synth.model import layouts
+
+    design = layouts.make_spec("slab", 0, {"bars_x": 4, "bars_y": 30, "spacing_x_m": 0.15, "spacing_y_m": 0.15,
+                                           "jitter_m": 0.0, "bow_m": 0.0, "rotation_deg": 0.0, "chairs": False})
+    models = bar_models(design)
+    pieces = design_check.design_pieces(models)
+    long_bars = sorted((p for p in pieces if abs(p.direction[0]) > 0.9), key=lambda p: p.start[1])
+    first, last = long_bars[0], long_bars[-1]  # 4.4 m long, 0.45 m apart: the slant is 6 degrees
+    along = spacing.Piece(0, first.start + [0, 0.002, 0], first.end + [0, 0.002, 0])
+    slanting = spacing.Piece(1, first.start, last.end)
+    lines = [design_check.MeasuredLine(k, 1000, piece, None) for k, piece in enumerate((along, slanting))]
+    design_check._match(lines, models, design_check.Tolerances().match_distance_m)
+    assert lines[0].bar == first.owner and lines[0].match_distance_mm == pytest.approx(2.0, abs=0.1)
+    assert lines[1].bar is None
