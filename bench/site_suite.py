@@ -34,8 +34,10 @@ class Size:
 
 
 # Eight seeds per layout; the 6 m slab, at about five times the 3 m slab's time, on two for its time
-# and memory.
-SIZES = {"full": Size((("slab", 3.0, tuple(range(8))), ("slab", 6.0, (0, 1)), ("column", 3.0, tuple(range(8))))),
+# and memory.  Not the seeds the inspection's rules were found on (3 m slab and column 0-7, 6 m
+# slab 0-1): what a new user's scenes give.
+SIZES = {"full": Size((("slab", 3.0, tuple(range(8, 16))), ("slab", 6.0, (2, 3)),
+                       ("column", 3.0, tuple(range(8, 16))))),
          "quick": Size((("slab", 3.0, (0, 1, 2)), ("column", 3.0, (0, 1, 2)))),
          "tiny": Size((("slab", 0.9, (0,)),))}
 TIE_MOVE_M = 0.07
