@@ -19,10 +19,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from ..common.errors import UserError
-from ..formats.staged import staged_file
 from ..pipeline.runner import run_sample
 from ..truth.usability import usable_of
 from .photogrammetry import SFM_BASE, SWEEP_SCENE
+from . import tradeoff_charts
 from .tradeoff_report import pareto
 
 
@@ -149,11 +149,7 @@ def front_finding(rows: list[dict]) -> str:
 
 
 def front_chart(path: Path, rows: list[dict]) -> None:
-    import matplotlib  # deferred: only the chart needs it
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = tradeoff_charts._plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
     done = [r for r in rows if r.get("bars_pct") is not None]
     for ax, key, label in ((axes[0], "bars_pct", "bar completeness at 2 mm (%)"),
@@ -165,8 +161,5 @@ def front_chart(path: Path, rows: list[dict]) -> None:
         ax.set_ylabel(label)
     axes[0].set_title("time against bar completeness (red: the front)")
     axes[1].set_title("time against fattening")
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    with staged_file(path, suffix=".png") as temporary:
-        fig.savefig(temporary)
-    plt.close(fig)
+    tradeoff_charts._save(fig, path)
