@@ -17,6 +17,7 @@ for them.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 import uuid
@@ -138,12 +139,13 @@ class DaskExecutor:
             if self.options.scheduler:
                 self.client = Client(self.options.scheduler, timeout="30s")
             else:
+                logging.getLogger("distributed.deploy.spec").setLevel(logging.ERROR)  # the error below says it
                 self.cluster = start_cluster(self.options)
                 self.client = Client(self.cluster)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, RuntimeError) as exc:  # SpecCluster's "Cluster failed to start: ..."
             self.__exit__(None, None, None)
-            where = self.options.scheduler or f"a {self.options.cluster} cluster"
-            raise UserError(f"cannot reach {where} ({one_line(exc)})",
+            where = f"reach {self.options.scheduler}" if self.options.scheduler else f"start the {self.options.cluster} cluster"
+            raise UserError(f"cannot {where} ({one_line(exc)})",
                             field="--scheduler" if self.options.scheduler else "--cluster") from None
         self.dashboard = self.client.dashboard_link
         self.say(f"dask: {len(self.client.scheduler_info()['workers'])} workers now, dashboard {self.dashboard}")

@@ -193,6 +193,16 @@ def test_cluster_options_are_one_line_errors(tmp_path):
         assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "d").exists()
 
 
+def test_a_cluster_that_cannot_start_is_a_one_line_error(tmp_path):
+    config = tmp_path / "cluster.toml"
+    config.write_text('[ssh]\nhosts = ["nohost.invalid", "nohost.invalid"]\n')
+    result = run_cli("dataset", *TINY, "--count", "1", "--executor", "dask", "--cluster", "ssh",
+                     "--cluster-config", str(config), "--out", str(tmp_path / "d"))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.startswith("error: --cluster: cannot start the ssh cluster (")
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
 def test_a_config_file_makes_gpu_slots_and_cores_dask_resources(tmp_path):
     from rebar_synth.pipeline import cluster_config
 

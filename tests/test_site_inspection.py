@@ -114,8 +114,9 @@ def test_a_site_column_gives_exactly_its_injected_defects_and_no_splice_reported
 def test_a_tie_moved_past_half_its_spacing_is_found_moved_not_missing():
     """A tie slid 90 mm along a column at 150 mm lies nearer its neighbour's place than its own.  The
     neighbour's own lines hold that place, so its lines are dropped there; they then go to the one
-    bar near them that no line matched, and both its spacings are reported instead of a missing tie."""
-    design, as_built = site_scenes.site_column(3.0, 0)
+    bar near them that no line matched, and both its spacings are reported instead of a missing tie.
+    A 1.5 m column: the rule is local to the moved tie's neighbours, and it inspects in half the time."""
+    design, as_built = site_scenes.site_column(1.5, 0)
     ties = sorted((b for b in design["bars"] if b["role"] == "tie"), key=lambda b: b["centerline_m"][0][2])
     moved = ties[len(ties) // 2]["id"]
     requests = [{"type": "tie", "bar": moved, "by_m": 0.09}]
