@@ -111,6 +111,12 @@ class MeasuredLine:
     bar: int | None = None  # matched design bar
     match_distance_mm: float | None = None
 
+    @property
+    def runaway_share(self) -> float:
+        """Of its slices, those whose circle fit ran off its Hough circle."""
+        slices = self.diameter.slices
+        return sum(s.runaway for s in slices) / max(len(slices), 1)
+
 
 def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerances(),
             candidates: str | list = "auto", register: str = "auto",
@@ -517,7 +523,7 @@ def _spacing_results(models, lines: list[MeasuredLine], tolerances: Tolerances) 
     for (a, b), (kind, design_m) in designed_spacings(models).items():
         member_mm = _member_size_mm(by_id[a]) if kind == "tie" else 0.0
         tolerance_mm = tolerances.spacing_tolerance_mm(design_m * 1000, kind, member_mm)
-        lines_a, lines_b = [l for l in lines if l.bar == a], [l for l in lines if l.bar == b]
+        lines_a, lines_b = (_lines_for_spacing([l for l in lines if l.bar == bar]) for bar in (a, b))
         towards = np.mean(by_id[b].points, axis=0) - np.mean(by_id[a].points, axis=0)  # where b lies from a
         found = spacing.measured_spacing([l.piece for l in lines_a], [l.piece for l in lines_b], towards)
         record = {"bars": [a, b], "kind": kind, "design_mm": round(design_m * 1000, 2),
@@ -533,6 +539,18 @@ def _spacing_results(models, lines: list[MeasuredLine], tolerances: Tolerances) 
                           status="ok" if abs(error_mm) <= record["tolerance_mm"] else "out_of_tolerance")
         results.append(record)
     return results
+
+
+def _lines_for_spacing(lines: list[MeasuredLine]) -> list[MeasuredLine]:
+    """A bar's lines less those running beside a better one of its own: a line through stray points
+    and ground beside a bar, most of whose slices' fits ran away, sat 18 mm off the bar's own line
+    on a 6 m slab and took the spacing 20 mm off.  Where a bar has no other line there, it stays (a
+    column's half-seen mains run away in most slices yet hold their axis)."""
+    def shadowed(line: MeasuredLine) -> bool:
+        return line.runaway_share > 0.5 and any(
+            other.runaway_share < line.runaway_share
+            and spacing.overlap_share(line.piece, other.piece) > 0.5 for other in lines if other is not line)
+    return [line for line in lines if not shadowed(line)]
 
 
 def _member_size_mm(tie) -> float:

@@ -48,6 +48,14 @@ def spacing_and_overlap(a: Piece, b: Piece, towards: np.ndarray | None = None) -
     """(spacing, length of the overlap it was measured over), or None as for ``spacing``.
     ``towards``: the direction the designed neighbour lies in; pieces offset more than
     TOWARDS_DEG from it are not neighbours (a tie's side and the next tie's opposite side)."""
+    found = _station_distances(a, b, towards)
+    return None if found is None else (float(found[1].mean()), found[2])
+
+
+def _station_distances(a: Piece, b: Piece,
+                       towards: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(midpoints of the stations along the overlap, the distance across there, the overlap's
+    length), or None as for ``spacing_and_overlap``."""
     if abs(a.direction @ b.direction) < np.cos(np.radians(PARALLEL_DEG)):
         return None
     mean = a.direction + np.sign(a.direction @ b.direction) * b.direction
@@ -58,11 +66,20 @@ def spacing_and_overlap(a: Piece, b: Piece, towards: np.ndarray | None = None) -
     if high - low < MIN_OVERLAP_SHARE * min(ta[1] - ta[0], tb[1] - tb[0]):
         return None
     stations = np.linspace(low, high, max(2, int((high - low) / STATION_M) + 1))
-    offset = _point_at(b, axis, stations) - _point_at(a, axis, stations)
+    on_a, on_b = _point_at(a, axis, stations), _point_at(b, axis, stations)
+    offset = on_b - on_a
     across = offset - np.outer(offset @ axis, axis)
     if towards is not None and not _lies_towards(across.mean(0), towards, axis):
         return None
-    return float(np.linalg.norm(across, axis=1).mean()), float(high - low)
+    return (on_a + on_b) / 2, np.linalg.norm(across, axis=1), float(high - low)
+
+
+def overlap_share(a: Piece, b: Piece) -> float:
+    """Of ``a``'s length, the share that ``b`` runs beside (0 where they are not parallel)."""
+    if abs(a.direction @ b.direction) < np.cos(np.radians(PARALLEL_DEG)):
+        return 0.0
+    ta, tb = sorted((a.start @ a.direction, a.end @ a.direction)), sorted((b.start @ a.direction, b.end @ a.direction))
+    return max(0.0, min(ta[1], tb[1]) - max(ta[0], tb[0])) / max(a.length, 1e-9)
 
 
 TOWARDS_DEG = 45.0
@@ -151,20 +168,33 @@ def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece],
                      towards: np.ndarray | None = None) -> tuple[float, float] | None:
     """(spacing, overlap length it rests on) of two bars from their pieces (measured lines).
 
-    Pieces are paired with their counterparts, both ways: the nearest parallel piece among those
-    overlapping it over at least half the longest overlap (a bar's long line, not a short stray line
-    beside it, which the plain nearest piece let win by 3-6 mm), and only where each is the other's
-    counterpart: a tie whose front side went unseen would otherwise pair the next tie's front with
-    its back, 400 mm off.  ``towards``: where the designed neighbour lies (spacing_and_overlap), which
-    leaves out a tie's side paired with the next tie's opposite side where neither tie's near side was
-    seen.  The spacing is the overlap-weighted median over the pairs."""
-    forward = {i: _counterpart(a, pieces_b, towards) for i, a in enumerate(pieces_a)}
-    backward = {j: _counterpart(b, pieces_a, towards) for j, b in enumerate(pieces_b)}
-    pairs = [found for i, (j, found) in forward.items() if j is not None and backward[j][0] == i]
-    if not pairs:
+    Each piece is paired with its counterpart on the other bar, both ways: the nearest parallel
+    piece among those overlapping it over at least half the longest overlap (a bar's long line, not
+    a short stray line beside it, which the plain nearest piece let win by 3-6 mm).  ``towards``:
+    where the designed neighbour lies (spacing_and_overlap), which leaves out a tie's side paired
+    with the next tie's opposite side.  Along each direction the spacing is the mean over stations
+    of the distance across there (the median of the pairs covering a station), as the design's own
+    spacing is the mean over its overlap: bars turned against each other taper along a 6 m slab,
+    and one pair's value (the median over pairs) sat at one end, up to 20 mm off.  Over directions
+    (a tie's sides, and the short pieces where its hooked ends lie on each other, 30 mm off), the
+    median weighted by length."""
+    pairs = {(i, j) for i, a in enumerate(pieces_a) if (j := _counterpart(a, pieces_b, towards)[0]) is not None}
+    pairs |= {(i, j) for j, b in enumerate(pieces_b) if (i := _counterpart(b, pieces_a, towards)[0]) is not None}
+    found = [(pieces_a[i].direction, f) for i, j in sorted(pairs)
+             if (f := _station_distances(pieces_a[i], pieces_b[j], towards)) is not None]
+    if not found:
         return None
-    values, weights = np.array([d for d, _ in pairs]), np.array([overlap for _, overlap in pairs])
-    return _weighted_median(values, weights), float(weights.sum())
+    values, lengths = [], []
+    for group in _parallel_groups([Piece(0, np.zeros(3), direction) for direction, _ in found]):
+        axis = found[group[0]][0]
+        station = np.concatenate([np.round(found[k][1][0] @ axis / STATION_M) for k in group]).astype(np.int64)
+        distance = np.concatenate([found[k][1][1] for k in group])
+        order = np.argsort(station, kind="stable")
+        station, distance = station[order], distance[order]
+        starts = np.flatnonzero(np.r_[True, station[1:] != station[:-1]])
+        values.append(np.mean([np.median(d) for d in np.split(distance, starts[1:])]))
+        lengths.append(len(starts) * STATION_M)
+    return _weighted_median(np.array(values), np.array(lengths)), float(sum(lengths))
 
 
 def _counterpart(piece: Piece, others: list[Piece],

@@ -43,3 +43,25 @@ def test_ties_are_spaced_by_their_matching_sides():
     pairs = bar_spacings(pieces)
     assert set(pairs) == {(1, 2), (2, 3)} and all(abs(v - 0.15) < 1e-9 for v in pairs.values())
     assert abs(mean_spacing(tie(1, 0.05), tie(2, 0.20)) - 0.15) < 1e-9  # front to front, not front to back
+
+
+def test_two_bars_turned_against_each_other_measure_their_mean_spacing_however_their_lines_split():
+    """6 m bars 160 mm apart at one end and 140 mm at the other (0.19 degrees apart), one seen as one
+    line, the other as three of uneven length: the mean over the overlap, 150 mm, as the design's
+    own spacing is measured.  A median over line pairs took the one long pair at one end."""
+    def point(second, x):
+        return np.array([x, 0.16 - 0.02 * x / 6.0 if second else 0.0, 0.0])
+
+    whole = [Piece(1, point(False, 0.0), point(False, 6.0))]
+    split = [Piece(2, point(True, a), point(True, b)) for a, b in ((0.0, 0.5), (0.6, 1.2), (1.3, 6.0))]
+    assert abs(mean_spacing(whole, split) - 0.15) < 0.0005  # measured 149.8 mm: the gaps between lines
+    assert abs(mean_spacing(split, whole) - mean_spacing(whole, split)) < 1e-9
+
+
+def test_a_tie_hooks_short_corner_pieces_do_not_move_its_spacing():
+    def tie(owner, z, hook_z):
+        c = [(0, 0), (0.4, 0), (0.4, 0.4), (0, 0.4)]
+        sides = [Piece(owner, np.array([*c[k], z]), np.array([*c[(k + 1) % 4], z])) for k in range(4)]
+        return sides + [Piece(owner, np.array([0.0, 0.05, hook_z]), np.array([0.05, 0.0, hook_z]))]
+
+    assert abs(mean_spacing(tie(1, 0.05, 0.05), tie(2, 0.20, 0.23)) - 0.15) < 1e-9
