@@ -96,7 +96,9 @@ def _row(capture: Capture, seed: int, metrics: dict | str) -> dict:
     quality = metrics.get("quality") or {}
     seconds = photo.get("seconds", {})
     share = (lambda key: None if quality.get(key) is None else round(100 * quality[key], 1))
-    return row | {"status": metrics["status"], "reason": metrics.get("reason", ""), "usable": usable_of(metrics)["ok"],
+    usable = usable_of(metrics)
+    return row | {"status": metrics["status"], "reason": metrics.get("reason", ""), "usable": usable["ok"],
+                  "unusable_reason": "; ".join(usable.get("failures", [])),
                   "total_s": metrics["total_seconds"], "render_s": (metrics.get("render_seconds") or {}).get("beauty"),
                   "sfm_s": sum(seconds.get(k, 0) for k in ("features", "matching", "mapping")) or None,
                   "dense_s": (seconds.get("dense", 0) + seconds.get("fusion", 0)) or None,
@@ -127,8 +129,17 @@ def front_report(result: dict) -> str:
                      f"{r.get('points', 0):,} | {_cell(r.get('camera_rmse_mm'), '{:.2f}')} | {_cell(r.get('bars_pct'))} | "
                      f"{_cell(r.get('fattened_pct'))} | {_cell(r.get('rebar_mm'), '{:.2f}')} | "
                      f"{'yes' if r.get('on_front') else ''} |")
+    unusable = [r for r in rows if not r["usable"]]
+    lines += [""] + [f"- {r['capture'].name}, seed {r['seed']}: not usable: {_unusable_reason(r)}." for r in unusable]
     lines += ["", f"Finding: {front_finding(rows)}.", ""]
     return "\n".join(lines)
+
+
+def _unusable_reason(row: dict) -> str:
+    """A run that failed says its error; one that ran, what the usable-output rule found wanting."""
+    if row["status"] != "ok":
+        return row.get("reason") or row["status"]
+    return row.get("unusable_reason") or "no reason recorded"
 
 
 def front_finding(rows: list[dict]) -> str:

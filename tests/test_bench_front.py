@@ -41,6 +41,16 @@ def test_the_report_prints_each_run_and_its_finding(front):
     assert (f"none of the 2 runs was usable" in report) == (usable == 0)
 
 
+def test_the_report_says_why_a_run_was_not_usable(front):
+    result = copy.deepcopy(front[0])
+    failed = result["rows"][0] | {"status": "error", "reason": "sfm: 3 of 12 images registered", "usable": False}
+    judged = result["rows"][1] | {"usable": False,
+                                  "unusable_reason": "the cameras are 892.00 mm RMS from the true ones, over 5 mm"}
+    report = front_suite.front_report(result | {"rows": [failed, judged]})
+    assert f"- {failed['capture'].name}, seed 1: not usable: sfm: 3 of 12 images registered." in report
+    assert f"- {judged['capture'].name}, seed 1: not usable: the cameras are 892.00 mm RMS" in report
+
+
 def test_the_finding_names_the_fastest_and_the_most_complete_of_the_usable_runs(front):
     rows = copy.deepcopy(front[0]["rows"])
     for r in rows:
