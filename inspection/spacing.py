@@ -184,17 +184,21 @@ def measured_spacing(pieces_a: list[Piece], pieces_b: list[Piece],
              if (f := _station_distances(pieces_a[i], pieces_b[j], towards)) is not None]
     if not found:
         return None
-    values, lengths = [], []
-    for group in _parallel_groups([Piece(0, np.zeros(3), direction) for direction, _ in found]):
-        axis = found[group[0]][0]
-        station = np.concatenate([np.round(found[k][1][0] @ axis / STATION_M) for k in group]).astype(np.int64)
-        distance = np.concatenate([found[k][1][1] for k in group])
-        order = np.argsort(station, kind="stable")
-        station, distance = station[order], distance[order]
-        starts = np.flatnonzero(np.r_[True, station[1:] != station[:-1]])
-        values.append(np.mean([np.median(d) for d in np.split(distance, starts[1:])]))
-        lengths.append(len(starts) * STATION_M)
-    return _weighted_median(np.array(values), np.array(lengths)), float(sum(lengths))
+    groups = _parallel_groups([Piece(0, np.zeros(3), direction) for direction, _ in found])
+    means = [_mean_over_stations([found[k][1] for k in group], found[group[0]][0]) for group in groups]
+    values, lengths = np.array([m for m, _ in means]), np.array([length for _, length in means])
+    return _weighted_median(values, lengths), float(lengths.sum())
+
+
+def _mean_over_stations(samples: list[tuple], axis: np.ndarray) -> tuple[float, float]:
+    """(mean over STATION_M stations along ``axis`` of the median distance there, length covered)
+    from ``_station_distances`` samples of parallel pairs."""
+    station = np.concatenate([np.round(midpoints @ axis / STATION_M) for midpoints, _, _ in samples]).astype(np.int64)
+    distance = np.concatenate([d for _, d, _ in samples])
+    order = np.argsort(station, kind="stable")
+    station, distance = station[order], distance[order]
+    starts = np.flatnonzero(np.r_[True, station[1:] != station[:-1]])
+    return float(np.mean([np.median(d) for d in np.split(distance, starts[1:])])), len(starts) * STATION_M
 
 
 def _counterpart(piece: Piece, others: list[Piece],

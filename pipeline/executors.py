@@ -144,8 +144,8 @@ class DaskExecutor:
                 self.client = Client(self.cluster)
         except (OSError, TimeoutError, RuntimeError) as exc:  # SpecCluster's "Cluster failed to start: ..."
             self.__exit__(None, None, None)
-            where = f"reach {self.options.scheduler}" if self.options.scheduler else f"start the {self.options.cluster} cluster"
-            raise UserError(f"cannot {where} ({one_line(exc)})",
+            what = f"reach {self.options.scheduler}" if self.options.scheduler else f"start the {self.options.cluster} cluster"
+            raise UserError(f"cannot {what} ({one_line(exc)})",
                             field="--scheduler" if self.options.scheduler else "--cluster") from None
         self.dashboard = self.client.dashboard_link
         self.say(f"dask: {len(self.client.scheduler_info()['workers'])} workers now, dashboard {self.dashboard}")
