@@ -93,9 +93,15 @@ def _run_row(run: dict) -> str:
               f"{_cell(photo.get('alignment', {}).get('camera_rmse_mm'))} | {m.get('points', 0):,} | "
               f"{_cell(quality.get('accuracy_median_mm'))} / {_cell(quality.get('accuracy_p95_mm'))} | "
               f"{_cell(quality.get('completeness'), '{:.1%}')} ({_cell(quality.get('completeness_bars'), '{:.1%}')}) | "
-              f"{_cell(quality.get('fattened_share'), '{:.1%}')} | {_cell(quality.get('rebar_median_mm'))} | "
+              f"{_fattened_text(quality)} | {_cell(quality.get('rebar_median_mm'))} | "
               f"{_cell(quality.get('f_score'))} | {_tag_text(photo.get('apriltag', {}))} | "
               f"{_yes(usable_of(m)['ok'])} |")
+
+
+def _fattened_text(quality: dict) -> str:
+    split = [quality.get(k) for k in ("fattened_in_air_share", "fattened_in_steel_share")]
+    whole = _cell(quality.get("fattened_share"), "{:.1%}")
+    return whole if None in split else f"{whole} ({split[0]:.1%} / {split[1]:.1%})"
 
 
 def _targets(run: dict) -> list[str]:
@@ -129,14 +135,16 @@ def _targets(run: dict) -> list[str]:
 def sfm_report(runs: list[dict]) -> str:
     head = ("| pose source | status | render s | data pass s | " + " | ".join(f"{s} s" for s in STAGES)
             + " | labels s | total s | peak RSS MB | registered | camera RMSE mm | points | accuracy median / p95 mm "
-            "| completeness (bars) | fattened | rebar to bar mm | F-score | AprilTag scale error | usable |")
+            "| completeness (bars) | fattened (in air / in steel) | rebar to bar mm | F-score | AprilTag scale error "
+            "| usable |")
     lines = ["", "## Photogrammetry (sfm-mvs): seconds, memory and accuracy per stage", "",
              f"`sample {' '.join(SFM_BASE)}` (+ `--pose-source known` for the second row): {_method(runs)}. "
              "Accuracy is the distance of the fused points to the true surfaces "
              "(bars or ground); completeness the share of the visible true surface inside the sample's crop "
              "(the bars and 0.25 m around them) with a point within 2 mm; bars: of the visible bar surface. "
-             "Fattened: of the points within 10 mm of a bar, the share over 2 mm from every true surface (ground "
-             "beside a bar at the bar's depth); rebar to bar: the median distance of the rebar-labelled points to "
+             "Fattened: of the points within 10 mm of a bar, the share over 2 mm from every true surface; in air: "
+             "beside the bar (ground pixels at the bar's depth), in steel: inside it (bar pixels whose depth lies "
+             "behind the bar's surface); rebar to bar: the median distance of the rebar-labelled points to "
              "their bar. "
              f"Usable: {USABLE_RULE}.", "",
              head, "|" + "---|" * (head.count("|") - 1)]

@@ -222,6 +222,12 @@ def test_the_sfm_usable_verdict_and_method_come_from_the_run(depth_metrics):
     assert "exhaustive matching" in report and "CUDA PatchMatch" in report
 
 
+
+def test_the_sfm_table_splits_fattening_into_the_air_and_the_steel(depth_metrics):
+    assert "| 18.1% |" in photogrammetry.sfm_report(sfm_runs(depth_metrics))  # a run measured before the split
+    runs = sfm_runs(depth_metrics, quality__fattened_in_air_share=0.066, quality__fattened_in_steel_share=0.115)
+    assert "| 18.1% (6.6% / 11.5%) |" in photogrammetry.sfm_report(runs)
+
 # ------------------------------------------------------------------ sweep
 
 def sweep_rows(depth_metrics, accuracy: dict, usable: dict, failed=()) -> list[dict]:

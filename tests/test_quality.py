@@ -130,3 +130,20 @@ def test_a_run_without_a_cloud_or_judgement_is_not_usable():
     assert failed["ok"] is False and failed["failures"] == ["SfM made no model from 4 images"]
     assert usability.usable_of({"status": "ok"})["ok"] is False
     assert usability.usable_of({"usable": _judge()})["ok"] is True
+
+
+def test_fattening_splits_into_points_in_the_air_beside_a_bar_and_points_inside_its_steel():
+    spec = layouts.make_spec("slab", 0, {"bars_x": 3, "bars_y": 3})
+    bar = next(b for b in spec["bars"] if b["id"] == 5)  # a top-layer bar: nothing lies above it
+    axis = np.asarray(bar["centerline_m"])
+    along = np.vstack([a + t * (b - a) for a, b in zip(axis[:-1], axis[1:]) for t in np.linspace(0, 1, 5)[:-1]])
+    along = along[1:]  # the first lies on the bar's end face
+    radius = bar["diameter_mm"] / 2000
+    up = np.array([0.0, 0.0, 1.0])
+    on_top, in_air, in_steel = along + radius * up, along + (radius + 0.004) * up, along + 0.25 * radius * up
+    cloud = np.vstack([on_top, on_top, in_air, in_steel])  # half on the surface, a quarter each off it
+    distance = BarDistance(spec_mod.bar_models(spec))
+    measured = quality.quality(cloud, on_top, np.full(len(on_top), 5), distance, ground_z=0.0)
+    assert measured["fattened_share"] == pytest.approx(0.5, abs=1e-3)
+    assert measured["fattened_in_air_share"] == pytest.approx(0.25, abs=1e-3)
+    assert measured["fattened_in_steel_share"] == pytest.approx(0.25, abs=1e-3)

@@ -11,7 +11,10 @@ Completeness is also given for the bars alone: they are what a network has
 to find, and the ground outnumbers them.  Two measures say how well the bars'
 edges hold (issue 15):
 - fattening: of the points within ``NEAR_BAR_M`` of a bar, the share more than the tolerance
-  from every true surface: ground pixels beside a bar that took the bar's depth, a skirt in the air;
+  from every true surface.  It is split by where those points lie: in the air beside the bar (a
+  skirt: ground pixels next to a bar that took its depth) or inside the steel (bar pixels whose
+  depth lies behind the surface: a window averaged across the curved bar, or a highlight's mirror
+  image, which a convex bar places behind its surface);
 - the median distance to their bar of the points the labels call rebar (within the label
   threshold): how tightly the rebar class hugs the steel.  ``bar_completeness`` computes that
 share alone, from the distances the labels already hold, for the modes whose
@@ -43,8 +46,10 @@ def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, ba
     if len(points) == 0:
         return {"points": 0, "tolerance_mm": tolerance_m * 1000, "accuracy_median_mm": None,
                 "accuracy_p95_mm": None, "precision": 0.0, "completeness": 0.0, "completeness_bars": 0.0,
-                "f_score": 0.0, "fattened_share": None, "rebar_median_mm": None}
-    _, to_bars = bars.query(points, exact_within=0.05)
+                "f_score": 0.0, "fattened_share": None, "rebar_median_mm": None,
+                "fattened_in_air_share": None, "fattened_in_steel_share": None}
+    _, signed = bars.query(points, signed=True, exact_within=0.05)
+    to_bars = np.abs(signed)
     error = to_bars if ground_z is None else np.minimum(to_bars, np.abs(points[:, 2] - ground_z))
     precision = float((error <= tolerance_m).mean())
     covered = cKDTree(points).query(visible, distance_upper_bound=tolerance_m, workers=-1)[0] <= tolerance_m
@@ -56,17 +61,27 @@ def quality(points: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray, ba
             "accuracy_p95_mm": round(float(np.percentile(error, 95)) * 1000, 4),
             "precision": round(precision, 4), "completeness": round(completeness, 4),
             "completeness_bars": None if bars_covered is None else round(bars_covered, 4),
-            "f_score": round(f_score, 4), **bar_edges(to_bars, error, tolerance_m, label_threshold_m)}
+            "f_score": round(f_score, 4), **bar_edges(to_bars, error, tolerance_m, label_threshold_m, signed < 0)}
 
 
 def bar_edges(to_bars: np.ndarray, error: np.ndarray, tolerance_m: float = TOLERANCE_M,
-              label_threshold_m: float = DEFAULT_THRESHOLD_M) -> dict:
+              label_threshold_m: float = DEFAULT_THRESHOLD_M, in_steel: np.ndarray | None = None) -> dict:
     """Fattening and the rebar class's median distance to its bar (see the module docstring), from each
-    point's distance to the bars and to the nearest true surface; None where no point is that near."""
+    point's distance to the bars and to the nearest true surface; None where no point is that near.
+    ``in_steel`` (which points lie inside a bar) adds fattening's split into the air and the steel."""
     near = to_bars <= NEAR_BAR_M
     rebar = to_bars <= label_threshold_m
-    return {"fattened_share": round(float((error[near] > tolerance_m).mean()), 4) if near.any() else None,
-            "rebar_median_mm": round(float(np.median(to_bars[rebar])) * 1000, 3) if rebar.any() else None}
+    fattened = near & (error > tolerance_m)
+    edges = {"fattened_share": _share_of(fattened, near),
+             "rebar_median_mm": round(float(np.median(to_bars[rebar])) * 1000, 3) if rebar.any() else None}
+    if in_steel is not None:
+        edges.update(fattened_in_air_share=_share_of(fattened & ~in_steel, near),
+                     fattened_in_steel_share=_share_of(fattened & in_steel, near))
+    return edges
+
+
+def _share_of(part: np.ndarray, whole: np.ndarray) -> float | None:
+    return round(float(part.sum() / whole.sum()), 4) if whole.any() else None
 
 
 def bar_completeness(points: np.ndarray, to_bars: np.ndarray, visible: np.ndarray, visible_bar: np.ndarray,
