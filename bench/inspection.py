@@ -28,8 +28,8 @@ from ..pipeline.runner import run_sample
 from ..truth.usability import usable_of
 
 CONFIGS = [("slab", "mesh"), ("column", "mesh"), ("slab", "depth"), ("column", "depth"), ("slab", "sfm-mvs")]
-SEEDS = (0, 1)
-SEEDS_OF = {"sfm-mvs": (0,)}  # ten minutes a sample on 2 cores
+# Seeds no inspection rule was chosen on (those were 0 and 1); sfm-mvs takes five minutes a sample on 2 cores
+SIZES = {"full": tuple(range(20, 28)), "quick": (20, 21), "tiny": (20,)}
 SCENE = {"slab": [], "column": ["--param", "height_m=1.2"]}
 # Inspection reads points only: depth renders no beauty images (they colour the points, nothing more).
 MODE_ARGS = {"mesh": [], "depth": ["--no-images"], "sfm-mvs": []}
@@ -38,9 +38,9 @@ SPACING_MAE_TARGET_MM = 1.0
 LARGE_TARGET_PCT, SMALL_TARGET_PCT = 98.0, 90.0
 
 
-def run_inspect_suite() -> list[dict]:
+def run_inspect_suite(size: str = "full") -> list[dict]:
     rows = []
-    jobs = [(layout, mode, seed) for layout, mode in CONFIGS for seed in SEEDS_OF.get(mode, SEEDS)]
+    jobs = [(layout, mode, seed) for layout, mode in CONFIGS for seed in SIZES[size]]
     for layout, mode, seed in tqdm(jobs, desc="bench inspect", unit="sample", disable=None):
         with tempfile.TemporaryDirectory() as tmp:
             started = time.perf_counter()
@@ -195,22 +195,49 @@ def _table_row(layout: str, mode: str, group: list[dict], samples: int) -> str:
             + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
             + (f"{small:.1f} % ({n_small})" if small is not None else "-") + " | "
             f"{mean('ap50'):.1f} | {mean('ap_coco'):.1f} | {mean('precision50'):.1f} / {mean('recall50'):.1f} | "
-            f"{np.mean([r['sample_s'] for r in group]):.0f} / {secs('segmentation'):.1f} / {secs('diameters'):.1f} |")
+            f"{np.mean([r['sample_s'] for r in group]):.0f} / {secs('segmentation'):.1f} / {secs('diameters'):.1f} | "
+            f"{_worst_seeds(group)} |")
+
+
+def _worst_seeds(group: list[dict]) -> str:
+    """The seed lowest in AP50, the one highest in spacing MAE and the one with the smallest share of its
+    spacings measured, each with its value."""
+    if len(group) < 2:
+        return "-"
+    ap = min(group, key=lambda r: r["segmentation"]["ap50"] or 0.0)
+    parts = [f"AP50 {ap['segmentation']['ap50'] or 0.0:.1f} (seed {ap['seed']})"]
+    spacing = {r["seed"]: spacing_errors([r]) for r in group}
+    measured = [seed for seed in spacing if spacing[seed]["n"]]
+    if measured:
+        mae = max(measured, key=lambda seed: spacing[seed]["mae"])
+        parts.append(f"MAE {spacing[mae]['mae']:.2f} mm (seed {mae})")
+    if any(sp["designed"] for sp in spacing.values()):
+        few = min((seed for seed in spacing if spacing[seed]["designed"]),
+                  key=lambda seed: spacing[seed]["n"] / spacing[seed]["designed"])
+        parts.append(f"{spacing[few]['n']} of {spacing[few]['designed']} spacings (seed {few})")
+    return "; ".join(parts)
+
+
+def _seeds_text(rows: list[dict]) -> str:
+    seeds = sorted({r["seed"] for r in rows})
+    consecutive = len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1))
+    return f"{seeds[0]}-{seeds[-1]}" if consecutive else ", ".join(map(str, seeds))
 
 
 def inspect_report(rows: list[dict]) -> str:
     lines = ["", "## Inspection: baseline segmenter, diameters and spacings against the truth", "",
              f"`sample --layout L --seed S --mode M` (column: `--param height_m=1.2`; depth: `--no-images`), seeds "
-             f"{', '.join(map(str, SEEDS))} (sfm-mvs: {', '.join(map(str, SEEDS_OF['sfm-mvs']))}), "
+             f"{_seeds_text(rows)} (none of them a seed the inspection's rules were chosen on), "
              "then `inspect` with the sample's own spec as the design (no defects: every spacing and diameter has "
              "a known true value). Diameter accuracy is at the bar level (majority of the Hough classes of the "
              "bar's lines) over the bars found; spacing errors over every measured design spacing. Segmentation: "
              "AP of the baseline segmenter against the sample's labels, all bars as one class. Usable: the "
-             "sample's usable-output judgement (truth/usability.py).", "",
+             "sample's usable-output judgement (truth/usability.py). Figures are over all seeds of a row (AP: the mean); "
+             "the last column names each row's worst seed.", "",
              "| layout | mode | samples inspected | usable | points | spacing ME / MAE / MRE | spacings measured "
              "| diameter acc. D25-D32 | D10-D13 | AP50 | AP (0.50:0.95) | precision / recall @0.5 "
-             "| s: sample / segment / diameters |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| s: sample / segment / diameters | worst seed |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for layout, mode in CONFIGS:
         group = _inspected(rows, layout, mode)
         if group:

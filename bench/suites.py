@@ -20,7 +20,7 @@ ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "ph
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
         scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full",
-        front_size: str = "full") -> None:
+        front_size: str = "full", inspect_size: str = "full") -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
@@ -35,7 +35,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     if "sweep" in suites:
         sections["sweep"] = photogrammetry.run_sweep_suite(out.parent / "benchmarks")
     if "inspect" in suites:
-        sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite())
+        sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite(inspect_size))
     if "photos" in suites:
         sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size))
     if "site" in suites:

@@ -380,8 +380,8 @@ def cmd_bench(args) -> int:
     from ..bench import suites  # the benchmarks are a leaf: see the module docstring
 
     chosen = suites.ALL if args.suite == "all" else (args.suite,)
-    if args.size and args.suite not in ("tradeoffs", "scaleout", "front", "photos", "site"):
-        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, front, photos and site",
+    if args.size and args.suite not in ("tradeoffs", "scaleout", "front", "photos", "site", "inspect"):
+        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, front, photos, site and inspect",
                         field="--size")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
@@ -394,10 +394,10 @@ def cmd_bench(args) -> int:
                    tradeoffs_size=args.size or "full", executor=executor)
         print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
         return 0
-    if args.suite in ("scaleout", "front", "photos", "site"):
+    if args.suite in ("scaleout", "front", "photos", "site", "inspect"):
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
                    scaleout_size=args.size or "full", photos_size=args.size or "full",
-                   site_size=args.size or "full", front_size=args.size or "full")
+                   site_size=args.size or "full", front_size=args.size or "full", inspect_size=args.size or "full")
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"

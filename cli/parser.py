@@ -364,8 +364,8 @@ def _bench_command(commands) -> None:
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")
     size.add_argument("--size", choices=("tiny", "quick", "full"), help="tradeoffs grid, scaleout samples, "
-                                                                        "front captures, or photos and site scenes "
-                                                                        "(default full)")
+                                                                        "front captures, photos and site scenes, or "
+                                                                        "inspect seeds (default full)")
     _executor_arguments(bench, "with --suite tradeoffs: where its runs run")
 
 

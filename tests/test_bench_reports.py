@@ -336,6 +336,21 @@ def test_a_failed_sample_is_listed_and_counted(inspected):
     assert "| slab | sfm-mvs | 1 of 2 | 1 of 2 |" in report
 
 
+
+def test_the_inspection_table_names_each_rows_worst_seed(inspected):
+    good, bad = inspect_row(inspected, "sfm-mvs", 0.5), inspect_row(inspected, "sfm-mvs", 1.5)
+    good["seed"], bad["seed"] = 20, 21
+    bad["segmentation"]["ap50"] = good["segmentation"]["ap50"] - 20
+    for s in bad["report"]["spacings"][:2]:
+        s["measured_mm"] = s["error_mm"] = None
+    report = inspection.inspect_report([good, bad])
+    designed = len(bad["report"]["spacings"])
+    row = next(line for line in report.splitlines() if line.startswith("| slab | sfm-mvs |"))
+    assert row.endswith(f"| AP50 {bad['segmentation']['ap50']:.1f} (seed 21); MAE 1.50 mm (seed 21); "
+                        f"{designed - 2} of {designed} spacings (seed 21) |")
+    assert f"| {good['segmentation']['ap50'] - 10:.1f} |" in row  # the AP50 column holds the mean
+    assert "seeds 20, 21 (none of them" in report
+
 # ------------------------------------------------------------------ tradeoffs
 
 @pytest.fixture(scope="module")
