@@ -117,6 +117,27 @@ def _rotation_from_z_to(n: np.ndarray) -> np.ndarray:
     return np.eye(3) + sin * cross + (1.0 - cos) * cross @ cross
 
 
+# A tag whose normal lies within this of up lies flat (a card on the ground): the scan's up is its
+# normal.  Beyond it the tag stands (a card on a column's face): up comes from elsewhere.
+FLAT_TAG_DEG = 30.0
+
+
+def site_frame(tag_rotation: np.ndarray, up) -> np.ndarray:
+    """3x3 rotation whose columns are the axes a scan is given in, from the tag's frame (``tag_frame``'s
+    columns: image-right, image-up, normal) and the direction up.  A tag lying flat gives its own frame;
+    a standing tag gives z up, x its image-right laid level and y = z x x, so a card taped to a column
+    still gives a level scan."""
+    rotation = np.asarray(tag_rotation, dtype=float)
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    if rotation[:, 2] @ up >= math.cos(math.radians(FLAT_TAG_DEG)):
+        return rotation
+    right = rotation[:, 0] - (rotation[:, 0] @ up) * up
+    if np.linalg.norm(right) < 1e-9:  # image-right is vertical: x lies level, across the image-up edge
+        right = np.cross(rotation[:, 1], up)
+    right /= np.linalg.norm(right)
+    return np.column_stack([right, np.cross(up, right), up])
+
+
 def tag_corners_world(center, size_m: float, yaw_rad: float = 0.0, normal=(0.0, 0.0, 1.0)) -> np.ndarray:
     """4x3 world corners of the black square, in the detector's order TL, TR, BR, BL."""
     frame = tag_frame(yaw_rad, normal)

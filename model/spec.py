@@ -35,7 +35,7 @@ MAX_BEND_RADIUS_M = 10_000.0  # a gentle bow of a long bar is a bend of kilometr
 DEFAULT_GSD_MM = 0.91  # a 26 mm-equivalent phone camera at 1024 x 768 (f = 769 px), 0.7 m away
 TOP_LEVEL_FIELDS = ("schema", "version", "seed", "units", "layout", "bars", "geometry",
                     "appearance", "lighting", "ground", "capture", "defects", "markers", "source")
-MARKER_FIELDS = ("type", "family", "id", "size_m", "center_m", "yaw_deg")
+MARKER_FIELDS = ("type", "family", "id", "size_m", "center_m", "yaw_deg", "normal")
 APRILTAG_36H11_IDS = 587
 BAR_FIELDS = ("id", "role", "designation", "diameter_mm", "centerline_m", "bend_radius_m",
               "ribs", "appearance")
@@ -229,7 +229,8 @@ def _unknown_fields(section: dict, path: str, allowed: tuple[str, ...], errs: li
 
 
 def _check_markers(markers, errs: list[str]) -> None:
-    """Calibration targets: AprilTags of family 36h11, lying where the spec puts them (``center_m``)."""
+    """Calibration targets: AprilTags of family 36h11 where the spec puts them (``center_m``), facing
+    ``normal`` (default up: lying flat; a card on a column's face looks sideways)."""
     if not isinstance(markers, list):
         errs.append("markers: must be a list of markers")
         return
@@ -250,6 +251,12 @@ def _check_markers(markers, errs: list[str]) -> None:
                            and abs(v) <= MAX_EXTENT_M for v in centre)):
             errs.append(f"{path}.center_m: {centre!r} is not allowed; allowed: [x, y, z] in meters, "
                         f"each within +-{MAX_EXTENT_M:g}")
+        normal = marker.get("normal", [0.0, 0.0, 1.0])
+        if (not isinstance(normal, list) or len(normal) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in normal)
+                or math.hypot(*normal) < 1e-6):
+            errs.append(f"{path}.normal: {normal!r} is not allowed; allowed: [x, y, z], the direction the tag faces "
+                        "(not zero)")
 
 
 def _check_defects(defects, errs: list[str]) -> None:

@@ -18,6 +18,10 @@ GRAIN_RATIO = 4.2 / 7.0  # the drawn grain in pixels at the default GSD over the
 DEFAULT_APRILTAG_MM = 80.0
 APRILTAG_GAP_M = 0.02  # between the bars' bounds and the tag card
 APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
+# A standing card is clipped this far out from the bars' face: beyond the 10 mm band in which
+# truth/quality.py counts points near a bar, so the card's points are not taken for a fattened bar.
+APRILTAG_STANDOFF_M = 0.015
+STANDING_TAG_HEIGHT = 0.35  # of the structure's height, from its foot
 
 
 def capture_settings(spec: dict, options) -> cam.CaptureSettings:
@@ -74,16 +78,22 @@ def _ground_texture_for_capture(spec: dict, settings: cam.CaptureSettings, intri
 
 
 def _place_apriltag(spec: dict, options) -> None:
-    """An AprilTag card on the ground beside the bars (the -y side), where none is in the spec."""
+    """An AprilTag card where none is in the spec: on the ground beside the bars (the -y side) of a
+    flat structure; on the -y face of one that stands taller than it is deep (a column, a wall), as the
+    inspection paper places its tag on the component, where the views that walk round it see it."""
     wanted = options.apriltag_mm or (DEFAULT_APRILTAG_MM if options.photogrammetry.pose_source == "apriltag" else None)
     if wanted is None or any(m["type"] == "apriltag" for m in spec["markers"]):
         return
     size = wanted / 1000
     low, high = cam.bar_bounds(bar_models(spec))
-    centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - texture_side_m(size, CARD_QUIET_ZONE_CELLS) / 2,
-              APRILTAG_LIFT_M]
-    spec["markers"].append({"type": "apriltag", "family": "36h11", "id": 0, "size_m": size,
-                            "center_m": [round(v, 6) for v in centre], "yaw_deg": 0.0})
+    half_card = texture_side_m(size, CARD_QUIET_ZONE_CELLS) / 2
+    marker = {"type": "apriltag", "family": "36h11", "id": 0, "size_m": size, "yaw_deg": 0.0}
+    if high[2] - low[2] > min(high[:2] - low[:2]):
+        centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_STANDOFF_M, low[2] + STANDING_TAG_HEIGHT * (high[2] - low[2])]
+        marker["normal"] = [0.0, -1.0, 0.0]
+    else:
+        centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - half_card, APRILTAG_LIFT_M]
+    spec["markers"].append(marker | {"center_m": [round(v, 6) for v in centre]})
 
 
 def check_camera_models(intrinsics: list[cam.Intrinsics], names: list[str] | None = None) -> None:

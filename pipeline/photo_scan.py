@@ -297,7 +297,23 @@ def _tag_frame(rec, images: Path, sizes_mm: dict, details: dict) -> np.ndarray:
         tag_id, views = next(iter(sorted(wanted.items())))
         raise PhotoScanFailed(f"tag {apriltag.FAMILY} id {tag_id} seen in only one of {registered} images "
                               f"({views[0][0]}); at least 2 views are needed to triangulate it", details)
-    return _frame_from_tags(calibrations, details)
+    return _levelled(_frame_from_tags(calibrations, details), rec, details)
+
+
+def _levelled(matrix: np.ndarray, rec, details: dict) -> np.ndarray:
+    """The tag's frame, or where the tag stands (taped to a column, more than FLAT_TAG_DEG off the
+    dominant ground plane of the sparse points), that frame turned level: z up from the ground plane,
+    x the tag's image-right laid level (capture/apriltag.site_frame)."""
+    xyz = np.array([p.xyz for p in rec.points3D.values()]) @ matrix[:, :3].T + matrix[:, 3]
+    centres = np.array([c[:3, 3] for c in align.camera_poses(rec).values()]) @ matrix[:, :3].T + matrix[:, 3]
+    normal, _, share = _ground_plane(xyz, centres)
+    tilt = float(np.degrees(np.arccos(np.clip(normal[2], -1.0, 1.0))))
+    if tilt <= apriltag.FLAT_TAG_DEG:
+        details["up"] = {"source": "apriltag normal", "ground_plane_tilt_deg": round(tilt, 3)}
+        return matrix
+    details["up"] = {"source": "dominant ground plane (the tag stands)", "tag_tilt_deg": round(tilt, 3),
+                     "inlier_share": round(share, 4)}
+    return apriltag.site_frame(np.eye(3), normal).T @ matrix
 
 
 def _tag_observations(rec, images: Path) -> tuple[dict, float]:

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from ..capture import camera_files
-from ..capture.apriltag import tag_frame
+from ..capture.apriltag import site_frame, tag_frame
 from ..formats import exif
 from ..recon import align
 
@@ -44,7 +44,7 @@ def write_photos(renders: Path, folder: Path, focal_35mm: float | None, focal_mm
 def scan_errors(truth: Path, scan: Path) -> dict:
     """The scan's cameras against the true ones (``truth``: a folder with the sample's cameras.json and
     spec.json): the scale error of the best similarity, and the camera position errors in the tag's frame
-    as the scan has it (origin at the tag's centre, its axes the tag's; the sample's tag lies flat)."""
+    as the scan has it (origin at the tag's centre, its axes as capture/apriltag.site_frame gives them)."""
     import pycolmap  # on use: only measurements read a model back
 
     _, poses, _ = camera_files.read_cameras_json(truth / "cameras.json")
@@ -62,5 +62,6 @@ def scan_errors(truth: Path, scan: Path) -> dict:
 
 
 def apriltag_frame(tag: dict) -> np.ndarray:
-    """The tag's right, up and normal directions in the world (columns), as the scan's frame takes them."""
-    return tag_frame(np.radians(tag.get("yaw_deg", 0.0)), tag.get("normal", (0.0, 0.0, 1.0)))
+    """The scan's axes in the world (columns): the tag's own for a tag lying flat, z up for one standing."""
+    return site_frame(tag_frame(np.radians(tag.get("yaw_deg", 0.0)), tag.get("normal", (0.0, 0.0, 1.0))),
+                      (0.0, 0.0, 1.0))

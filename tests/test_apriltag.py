@@ -245,3 +245,54 @@ def test_edges_are_located_in_light_not_in_gamma_encoded_codes(scene):
     # measured +0.009 %, +0.002 % and +0.91 %; over scene seeds 3-8 the codes' bias was +0.91 to +1.05 %
     assert abs(in_light) < 0.05 and abs(on_linear) < 0.05
     assert 0.7 < in_codes < 1.3
+
+
+# ------------------------------------------------------------------ where the card goes, and the frame it gives
+
+def _prepared(layout: str, params: dict):
+    from rebar_synth.model import layouts
+    from rebar_synth.model.spec import bar_models
+    from rebar_synth.capture.cameras import bar_bounds
+    from rebar_synth.pipeline.capture_plan import prepare_spec
+    from rebar_synth.pipeline.sample import SampleOptions
+
+    spec = prepare_spec(layouts.make_spec(layout, 0, params),
+                        SampleOptions(views=8, resolution=(320, 240), apriltag_mm=80.0).check())
+    return spec["markers"][0], bar_bounds(bar_models(spec))
+
+
+def test_a_slabs_tag_lies_on_the_ground_and_a_columns_stands_on_its_face():
+    from rebar_synth.pipeline.capture_plan import APRILTAG_STANDOFF_M
+
+    flat, (low, high) = _prepared("slab", {"bars_x": 3, "bars_y": 3})
+    assert flat.get("normal", [0, 0, 1]) == [0, 0, 1] and flat["center_m"][1] < low[1] and flat["center_m"][2] < 0.001
+    standing, (low, high) = _prepared("column", {"height_m": 1.2})
+    assert standing["normal"] == [0.0, -1.0, 0.0]
+    assert standing["center_m"][1] == pytest.approx(low[1] - APRILTAG_STANDOFF_M, abs=1e-6)
+    assert low[2] < standing["center_m"][2] < high[2]
+    # seen from in front, unmirrored, its top edge up
+    corners = apriltag.tag_corners_world(standing["center_m"], 0.08, 0.0, standing["normal"])
+    assert corners[0][2] > corners[3][2] and corners[1][0] > corners[0][0]
+
+
+@pytest.mark.parametrize("normal, yaw_deg", [((0, 0, 1), 0.0), ((0, 0, 1), 35.0), ((0.2, 0, 1), 10.0)])
+def test_a_flat_tag_is_the_scans_frame(normal, yaw_deg):
+    frame = apriltag.tag_frame(math.radians(yaw_deg), normal)
+    assert np.allclose(apriltag.site_frame(frame, (0, 0, 1)), frame)
+
+
+@pytest.mark.parametrize("normal, yaw_deg", [((0, -1, 0), 0.0), ((1, 0, 0), 90.0), ((0.3, -1, 0.4), 20.0)])
+def test_a_standing_tag_gives_a_level_frame_along_its_right_edge(normal, yaw_deg):
+    tag = apriltag.tag_frame(math.radians(yaw_deg), normal)
+    site = apriltag.site_frame(tag, (0, 0, 1))
+    assert np.allclose(site.T @ site, np.eye(3)) and np.linalg.det(site) == pytest.approx(1.0)
+    assert np.allclose(site[:, 2], [0, 0, 1])
+    level_right = tag[:, 0] - tag[2, 0] * np.array([0, 0, 1.0])
+    assert np.allclose(site[:, 0], level_right / np.linalg.norm(level_right))
+
+
+def test_a_standing_tag_on_its_side_still_gives_a_level_frame():
+    tag = apriltag.tag_frame(0.0, (1, 0, 0))  # its right edge points straight down
+    site = apriltag.site_frame(tag, (0, 0, 1))
+    assert np.allclose(site.T @ site, np.eye(3)) and np.allclose(site[:, 2], [0, 0, 1])
+    assert abs(site[:, 0] @ tag[:, 1]) < 1e-9  # level, across the tag's up edge

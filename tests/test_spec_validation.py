@@ -78,6 +78,8 @@ MALFORMED = [
      "markers[0].id"),
     ("AprilTag of zero size", _set("markers", [{"id": 0, "size_m": 0, "center_m": [0, 0, 0]}]), "markers[0].size_m"),
     ("AprilTag without a place", _set("markers", [{"id": 0, "size_m": 0.08}]), "markers[0].center_m"),
+    ("AprilTag facing nowhere", _set("markers", [{"id": 0, "size_m": 0.08, "center_m": [0, 0, 0], "normal": [0, 0, 0]}]),
+     "markers[0].normal"),
     ("unknown tag family", _set("markers", [{"family": "16h5", "id": 0, "size_m": 0.08, "center_m": [0, 0, 0]}]),
      "markers[0].family"),
     ("defects not a list", _set("defects", {"type": "shift"}), "defects:"),
