@@ -304,6 +304,9 @@ def _levelled(matrix: np.ndarray, rec, details: dict) -> np.ndarray:
     """The tag's frame, or where the tag stands (taped to a column, more than FLAT_TAG_DEG off the
     dominant ground plane of the sparse points), that frame turned level: z up from the ground plane,
     x the tag's image-right laid level (capture/apriltag.site_frame)."""
+    if rec.num_points3D() < 3:
+        details["up"] = {"source": "apriltag normal"}
+        return matrix
     xyz = np.array([p.xyz for p in rec.points3D.values()]) @ matrix[:, :3].T + matrix[:, 3]
     centres = np.array([c[:3, 3] for c in align.camera_poses(rec).values()]) @ matrix[:, :3].T + matrix[:, 3]
     normal, _, share = _ground_plane(xyz, centres)
