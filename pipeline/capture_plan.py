@@ -11,6 +11,7 @@ from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
 from ..common.errors import UserError
 from ..model.spec import DEFAULT_GSD_MM, bar_models
 from ..truth.ground_truth import rib_tolerance
+from ..truth.quality import NEAR_BAR_M
 
 DISTANCE_BY_LAYOUT = {"column": (0.3, 0.5)}  # the inspection paper; everything else: the synthetic-data paper's 0.7 m
 DEFAULT_DISTANCE = (0.6, 0.8)
@@ -18,9 +19,9 @@ GRAIN_RATIO = 4.2 / 7.0  # the drawn grain in pixels at the default GSD over the
 DEFAULT_APRILTAG_MM = 80.0
 APRILTAG_GAP_M = 0.02  # between the bars' bounds and the tag card
 APRILTAG_LIFT_M = 0.0005  # the card above the ground, against z-fighting
-# A standing card is clipped this far out from the bars' face: beyond the 10 mm band in which
-# truth/quality.py counts points near a bar, so the card's points are not taken for a fattened bar.
-APRILTAG_STANDOFF_M = 0.015
+# A standing card is clipped this far out from the bars' face: beyond the band in which truth/quality.py
+# counts points near a bar, so the card's points are not taken for a fattened bar.
+APRILTAG_STANDOFF_M = NEAR_BAR_M + 0.005
 STANDING_TAG_HEIGHT = 0.35  # of the structure's height, from its foot
 
 
