@@ -87,12 +87,12 @@ def _place_apriltag(spec: dict, options) -> None:
         return
     size = wanted / 1000
     low, high = cam.bar_bounds(bar_models(spec))
-    half_card = texture_side_m(size, CARD_QUIET_ZONE_CELLS) / 2
     marker = {"type": "apriltag", "family": "36h11", "id": 0, "size_m": size, "yaw_deg": 0.0}
     if high[2] - low[2] > min(high[:2] - low[:2]):
         centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_STANDOFF_M, low[2] + STANDING_TAG_HEIGHT * (high[2] - low[2])]
         marker["normal"] = [0.0, -1.0, 0.0]
     else:
+        half_card = texture_side_m(size, CARD_QUIET_ZONE_CELLS) / 2
         centre = [(low[0] + high[0]) / 2, low[1] - APRILTAG_GAP_M - half_card, APRILTAG_LIFT_M]
     spec["markers"].append(marker | {"center_m": [round(v, 6) for v in centre]})
 
