@@ -15,18 +15,21 @@ ray-cast from its spec):
 The refinement then sweeps each pixel's own surface (the depth map scaled by
 a few steps, every pixel warped by its own depth with cv2.remap), which
 follows curved surfaces: on a 10 cm cylinder the pixels off by more than 1 %
-fell from 1.1 % to 0.3 %.
+fell from 1.1 % to 0.3 %.  Fine rounds repeat it with small windows wherever
+the surface is not plane, which gives thin bars back the curve the sweep's
+windows flattened (``_fine_rounds``).
 
-Known limit: ground pixels next to a bar, whose window holds the bar's edge,
-take the bar's depth ("fattening", 4-8 px wide on weakly textured soil, about
-a fifth of the valid pixels of the demo).  The views agree on those points,
-so neither the geometric filter nor the fusion removes them.
+Known limits: ground pixels next to a bar, whose window holds the bar's edge,
+take the bar's depth (fattening in the air); the views agree on those points,
+so neither the geometric filter nor the fusion removes them.  And shiny bars
+come out up to 1-2 mm inside their steel: the mirror image of what they
+reflect lies behind their surface.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -141,14 +144,15 @@ def _combine(winners: list[_Winner], advantage: float) -> _Winner:
     return result
 
 
-def _refine(result: _Winner, matcher: Matcher, step_px: float, span: int = 2) -> _Winner:
+def _refine(result: _Winner, matcher: Matcher, step_px: float, span: int = 2, smooth: bool = True) -> _Winner:
     """Sweep each pixel's own surface: the (median-smoothed) depth map scaled by -span..span relative steps.
 
     A plane window distorts on curved and slanted surfaces; warping each pixel by its own depth
     follows the surface found so far.  Steps of 1 px beat 0.5 px (the parabola through finer
     steps is noisier).
     """
-    rho = cv2.medianBlur(_fill_holes(result.rho), 3)
+    rho = _fill_holes(result.rho)
+    rho = cv2.medianBlur(rho, 3) if smooth else rho
     typical = float(np.median(rho[rho > 0])) if (rho > 0).any() else 1.0
     motion_per_percent = matcher.longest_motion(rho.shape, np.array([0, 0, typical]), np.array([0, 0, typical * 1.01]))
     step = 0.01 * step_px / max(motion_per_percent, 1e-9)
@@ -164,6 +168,36 @@ def _refine(result: _Winner, matcher: Matcher, step_px: float, span: int = 2) ->
     found = result.rho > 0
     return _Winner(np.where(found, np.where(inner, s1, scores[span]), -np.inf).astype(np.float32),
                    np.where(found, refined, 0).astype(np.float32), result.curvature)
+
+
+def _fine_rounds(coarse: _Winner, fine: Matcher, options: StereoOptions) -> _Winner:
+    """The depth refined again with small windows (``fine``), kept only where the surface is not plane.
+
+    The sweep aggregates its scores over about the width of a thin bar, so every pixel across a bar
+    takes much the same plane: the bar comes out flat, its top behind the surface and its shoulders in
+    front, and its cross-section fits a circle too large.  Warped by their own depth and aggregated
+    over ``fine_radius``, a few rounds give the bar its curve back.  On plane ground the small
+    windows only add noise, so there the coarse depth stays.  The score and curvature stay the
+    coarse ones: they judge validity, and a small window's score is noisier.
+    """
+    result = coarse
+    for _ in range(options.fine_rounds):
+        result = _Winner(coarse.score, _refine(result, fine, options.fine_step_px, smooth=False).rho, coarse.curvature)
+    if options.fine_edge <= 0:
+        return result
+    curved = _off_plane(_fill_holes(coarse.rho), 2 * options.guide_radius + 1, options.fine_edge)
+    return _Winner(coarse.score, np.where(curved, result.rho, coarse.rho), coarse.curvature)
+
+
+def _off_plane(rho: np.ndarray, window: int, share: float) -> np.ndarray:
+    """Pixels whose inverse depth departs from its mean over ``window`` by over ``share``.
+
+    A plane's inverse depth is affine in the pixel coordinates, so its box mean is itself: slanted
+    ground is not flagged, a thin bar and the ground at its edges are.  Growing the flagged pixels
+    by the window as well refined more of the ground, and on the tests' 320 x 240 draft renders it
+    cost the cloud's precision 0.89 -> 0.83.
+    """
+    return np.abs(rho - cv2.blur(rho, (window, window))) > share * rho
 
 
 def _fill_holes(rho: np.ndarray, rounds: int = 8) -> np.ndarray:
@@ -201,6 +235,9 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray | list[np.ndarr
     result = _combine([_sweep(f, matcher.plane, rho_limits) for f in families], options.fronto_advantage)
     for _ in range(options.refine):
         result = _refine(result, matcher, options.refine_step_px)
+    if options.fine_rounds:
+        result = _fine_rounds(result, Matcher(images, ref, neighbours, K, poses,
+                                              replace(options, guide_radius=options.fine_radius)), options)
     valid = (result.rho > 0) & (result.score >= options.min_score) & (result.curvature >= options.min_curvature)
     valid &= matcher.texture >= options.min_texture
     valid &= matcher.seen_by(result.rho, options.norm_window // 2 + options.match_window // 2) >= matcher.keep

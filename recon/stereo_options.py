@@ -43,6 +43,18 @@ class StereoOptions:
     fronto_advantage: float = 0.1  # score a fronto plane needs over the scene plane to replace it
     refine: int = 1  # rounds of per-pixel surface refinement (0: none; each round adds noise on flat ground)
     refine_step_px: float = 1.0
+    # fine rounds (plane_sweep._fine_rounds): the refinement again with the aggregation cut to
+    # fine_radius, kept where the inverse depth departs from plane by over fine_edge.  Kept 48-view
+    # workspaces of the slab default (known poses, 640 x 480), seeds 0 and 1, against no fine rounds:
+    # bar completeness 78.1 -> 81.6 % and 67.4 -> 70.4 %; inspect's diameter class right for 7 -> 15
+    # of 20 bars (all D10) and 3 -> 13 of 20 (its D16 main bars 0 -> 8); ground accuracy 0.25 -> 0.26
+    # and 0.28 -> 0.29 mm (0.50 and 0.56 refined everywhere); fattening 19.0 -> 19.1 and 32.4 -> 33.2 %.
+    # Refined everywhere on seed 0, fine_radius 2 kept more of the flattening (8 of 20 right, against
+    # 16), and 0.5 px steps did less than 1 px (13 of 20).
+    fine_rounds: int = 2
+    fine_radius: int = 1  # px
+    fine_step_px: float = 1.0
+    fine_edge: float = 0.002  # of the inverse depth; a plane's ground noise stays under it
     # validity
     min_texture: float = 1.0  # gray levels of local contrast in the (blurred) reference
     min_score: float = 0.1

@@ -242,6 +242,49 @@ def test_cylinder_depth_within_one_percent(cylinder, sweep):
     assert np.mean(ground_error < 0.01) >= 0.995  # measured 99.67 %, 99.64 % (99.9 % at 75 degrees)
 
 
+BAR_AXIS = np.array([1.0, 0.3, 0.0]) / np.linalg.norm([1.0, 0.3, 0.0])
+BAR_RADIUS, BAR_HEIGHT = 0.008, 0.05
+
+
+@pytest.fixture(scope="module")
+def thin_bar():
+    """A bar 16 mm across on chairs 50 mm over the ground, about 8 px wide in the reference: as thin in
+    pixels as the slab default's bars at 640 x 480."""
+    return Scene([Cylinder([0, 0, BAR_HEIGHT], BAR_AXIS, BAR_RADIUS, Texture(2)), Plane([0, 0, 0], [0, 0, 1], Texture(3))],
+                 target=[0, 0, BAR_HEIGHT])
+
+
+def radial_error_by_angle(scene, depth):
+    """Per valid bar pixel of the reference: (mm off the bar's surface, outwards positive; degrees from its top)."""
+    rays = dc.pixel_rays(scene.K, scene.width, scene.height).reshape(3, -1)
+    on_bar = ((scene.surface[0] == 0) & (depth > 0)).ravel()
+    points = (scene.poses[0][:3, :3] @ (rays[:, on_bar] * depth.ravel()[on_bar])).T + scene.poses[0][:3, 3]
+    relative = points - [0, 0, BAR_HEIGHT]
+    across = relative - np.outer(relative @ BAR_AXIS, BAR_AXIS)
+    side = np.cross([0.0, 0.0, 1.0], BAR_AXIS)
+    angle = np.abs(np.degrees(np.arctan2(across @ side, across[:, 2])))
+    return 1e3 * (np.linalg.norm(across, axis=1) - BAR_RADIUS), angle
+
+
+def test_fine_refinement_rounds_a_thin_bar_and_keeps_the_ground_as_it_was(thin_bar):
+    """The sweep's windows span the whole bar, so it comes out flat: its top behind the surface, its
+    shoulders in front.  The fine rounds (small windows, near depth edges only) give it back its curve."""
+    results = {}
+    for name, options in (("coarse", dc.StereoOptions(fine_rounds=0)), ("fine", dc.StereoOptions())):
+        depth, _ = thin_bar.view_depth(options)
+        error, angle = radial_error_by_angle(thin_bar, depth)
+        ground = (thin_bar.surface[0] == 1) & (depth > 0)
+        results[name] = (np.median(error[angle < 20]), np.median(error[(angle > 40) & (angle < 80)]),
+                         np.median(np.abs(depth - thin_bar.depths[0])[ground]) * 1e3)
+        print(f"{name}: top {results[name][0]:+.2f} mm, shoulders {results[name][1]:+.2f} mm, "
+              f"ground |error| median {results[name][2]:.3f} mm")
+    # measured: coarse top -1.00, shoulders +0.07, ground 0.187 mm; fine -0.54, -0.26, 0.189 mm
+    assert results["coarse"][0] < -0.85
+    assert results["fine"][0] > -0.7
+    assert abs(results["fine"][1]) < 0.35
+    assert results["fine"][2] < 1.05 * results["coarse"][2]
+
+
 def test_plane_normals_within_a_few_degrees(ground):
     depth, normals = ground.view_depth()
     truth = ground.poses[0][:3, :3].T @ np.array([0.0, 0.0, 1.0])  # the plane's normal in the camera frame

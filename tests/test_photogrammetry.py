@@ -52,17 +52,17 @@ def test_sfm_registers_the_small_scene_and_its_cameras_align_within_1_mm(metrics
 def test_dense_points_lie_on_the_true_surfaces(sfm_sample, metrics):
     quality = metrics["quality"]
     # Shares of points within 2 mm of a true surface (precision) and of the true surface within 2 mm of a
-    # point (completeness); at 320x240 a pixel is 2-4 mm.  Measured 0.90 and 0.74.
-    assert quality["precision"] == pytest.approx(0.90, abs=0.03), quality
-    assert quality["completeness"] == pytest.approx(0.74, abs=0.06), quality
+    # point (completeness); at 320x240 a pixel is 2-4 mm.  Measured 0.89 and 0.73.
+    assert quality["precision"] == pytest.approx(0.89, abs=0.03), quality
+    assert quality["completeness"] == pytest.approx(0.73, abs=0.06), quality
     # The bars (issue 15): a D10 bar is 4 px wide here and its matching windows hold the ground 50 mm
     # below, so at 320x240 the bars are the weak part (BENCHMARKS.md has the slab default at 640x480).
-    # Measured: 27.3 % of the visible bar surface covered; 57.5 % of the points within 10 mm of a bar
-    # are over 2 mm from every true surface (fattened); the rebar-labelled points a median 2.06 mm from
+    # Measured: 29.1 % of the visible bar surface covered; 53.3 % of the points within 10 mm of a bar
+    # are over 2 mm from every true surface (fattened); the rebar-labelled points a median 1.93 mm from
     # their bar.
-    assert quality["completeness_bars"] == pytest.approx(0.27, abs=0.06), quality
-    assert quality["fattened_share"] == pytest.approx(0.58, abs=0.08), quality
-    assert quality["rebar_median_mm"] == pytest.approx(2.06, abs=0.4), quality
+    assert quality["completeness_bars"] == pytest.approx(0.29, abs=0.06), quality
+    assert quality["fattened_share"] == pytest.approx(0.53, abs=0.08), quality
+    assert quality["rebar_median_mm"] == pytest.approx(1.93, abs=0.4), quality
     spec = json.loads((sfm_sample / "spec.json").read_text())
     points = ply.read(sfm_sample / "points.ply")
     _, to_bars = BarDistance(bar_models(spec)).query(ply.xyz_of(points), exact_within=0.05)
