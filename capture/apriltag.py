@@ -122,6 +122,11 @@ def _rotation_from_z_to(n: np.ndarray) -> np.ndarray:
 FLAT_TAG_DEG = 30.0
 
 
+def marker_normal(marker: dict):
+    """The direction a spec marker faces: its ``normal``, else up (a card lying flat)."""
+    return marker.get("normal", (0.0, 0.0, 1.0))
+
+
 def site_frame(tag_rotation: np.ndarray, up) -> np.ndarray:
     """3x3 rotation whose columns are the axes a scan is given in, from the tag's frame (``tag_frame``'s
     columns: image-right, image-up, normal) and the direction up.  A tag lying flat gives its own frame;

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from ..capture import camera_files
-from ..capture.apriltag import site_frame, tag_frame
+from ..capture.apriltag import marker_normal, site_frame, tag_frame
 from ..formats import exif
 from ..recon import align
 
@@ -63,5 +63,5 @@ def scan_errors(truth: Path, scan: Path) -> dict:
 
 def apriltag_frame(tag: dict) -> np.ndarray:
     """The scan's axes in the world (columns): the tag's own for a tag lying flat, z up for one standing."""
-    return site_frame(tag_frame(np.radians(tag.get("yaw_deg", 0.0)), tag.get("normal", (0.0, 0.0, 1.0))),
+    return site_frame(tag_frame(np.radians(tag.get("yaw_deg", 0.0)), marker_normal(tag)),
                       (0.0, 0.0, 1.0))

@@ -166,7 +166,7 @@ def _apriltag_alignment(reconstruction, image_dir, lenses, marker, truth, detail
         details["apriltag"] = {"error": str(error)}
         return None
     true_corners = apriltag.tag_corners_world(np.array(marker["center_m"]), marker["size_m"],
-                                              np.radians(marker["yaw_deg"]), marker.get("normal", (0.0, 0.0, 1.0)))
+                                              np.radians(marker["yaw_deg"]), apriltag.marker_normal(marker))
     # The tag gives the scale; its four corners also place and orient the model, as a site's tag does.
     rigid = align.rigid_fit(calibration.scale * np.asarray(calibration.corners_model), true_corners)
     details["apriltag"] = calibration.to_dict()

@@ -29,7 +29,7 @@ reflect lies behind their surface.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -236,8 +236,7 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray | list[np.ndarr
     for _ in range(options.refine):
         result = _refine(result, matcher, options.refine_step_px)
     if options.fine_rounds:
-        result = _fine_rounds(result, Matcher(images, ref, neighbours, K, poses,
-                                              replace(options, guide_radius=options.fine_radius)), options)
+        result = _fine_rounds(result, matcher.aggregated_over(options.fine_radius, options.guide_eps), options)
     valid = (result.rho > 0) & (result.score >= options.min_score) & (result.curvature >= options.min_curvature)
     valid &= matcher.texture >= options.min_texture
     valid &= matcher.seen_by(result.rho, options.norm_window // 2 + options.match_window // 2) >= matcher.keep

@@ -14,6 +14,7 @@ the half-pixel shift in ``_Source``.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import cv2
@@ -135,9 +136,16 @@ class Matcher:
         Ks = per_view(K, len(images))
         self.sources = [_source(_normalised(g, options.norm_window)[0], grays[0].shape, Ks[ref], Ks[n],
                                 camera_to_world[ref], camera_to_world[n]) for g, n in zip(grays[1:], neighbours)]
+        self.guide_gray = grays[0]
         self.guided = _Guided(grays[0], options.guide_radius, options.guide_eps)
         self.keep = max(1, int(round(len(self.sources) * options.keep_best)))
         self.window = options.match_window
+
+    def aggregated_over(self, radius: int, eps: float) -> "Matcher":
+        """This matcher with its merged scores averaged over ``radius`` px instead (the warped images are shared)."""
+        other = copy.copy(self)
+        other.guided = _Guided(self.guide_gray, radius, eps)
+        return other
 
     def _merge(self, warped) -> np.ndarray:
         scores = [_box(self.reference * w, self.window) for w in warped]

@@ -34,7 +34,7 @@ def _apriltag_card(marker: dict, collection) -> bpy.types.Object:
         loop.uv = (u, v)
     mesh.materials.append(_tag_material(marker["id"]))
     obj = bpy.data.objects.new(name, mesh)
-    frame = apriltag.tag_frame(math.radians(marker["yaw_deg"]), marker.get("normal", (0.0, 0.0, 1.0)))
+    frame = apriltag.tag_frame(math.radians(marker["yaw_deg"]), apriltag.marker_normal(marker))
     matrix = np.eye(4)
     matrix[:3, :3] = frame
     matrix[:3, 3] = marker["center_m"]  # exactly where the spec says: its corners are the calibration's truth
