@@ -298,7 +298,8 @@ def _lanes(structure: Structure, settings: CaptureSettings, rng, count: int):
     lanes = math.ceil(count / per_lane)
     poses = []
     for lane in range(lanes):
-        frames = min(per_lane, count - lane * per_lane)
+        # Shared out evenly: a last lane of a few frames strung along the whole mat gives its strip no stereo.
+        frames = count // lanes + (lane < count % lanes)
         heading = np.zeros(3)
         heading[axis] = 1.0 if lane % 2 == 0 else -1.0
         for k in range(frames):

@@ -83,6 +83,17 @@ def test_a_site_slab_needs_more_views_than_the_default_and_is_told_how_many():
     assert cam.views_to_cover(structure, phone, cam.CaptureSettings(sampler="orbit", views=48)) is None
 
 
+def test_lanes_share_their_frames_out_evenly_when_the_views_do_not_fill_the_last_lane():
+    structure, bar_distance = _scene("slab", {"bars_x": 10, "bars_y": 10})
+    settings = cam.CaptureSettings(sampler="lanes", views=29)
+    views = cam.sample_cameras(structure, cam.phone_intrinsics(640, 480), settings, np.random.default_rng(3),
+                               bar_distance)
+    across = np.array([v["target"][int(structure.size[0] >= structure.size[1])] for v in views])
+    lane = np.r_[0, np.cumsum(np.abs(np.diff(across)) > 0.2)]  # a lane's targets share one line across the mat
+    counts = np.bincount(lane)
+    assert len(views) == 29 and len(counts) == 2 and counts.max() - counts.min() <= 1  # 16 + 13 before
+
+
 def test_the_same_seed_gives_the_same_cameras_and_more_cameras_keep_the_first_ones():
     structure, bar_distance = _scene("slab", {"bars_x": 6, "bars_y": 6})
     intrinsics = cam.phone_intrinsics(320, 240)
