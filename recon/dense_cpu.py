@@ -31,6 +31,11 @@ from .stereo_views import (NEAR_PERCENTILE, ScenePlane, choose_neighbours, depth
 
 REACH_SHARE = 0.4  # of the cameras' height over the ground: how high the coarse sweep looks
 TOP_PERCENTILE = 99.0  # of the coarse sweep's heights: the top of what it saw, past its outliers
+# The coarse sweep's images are about this wide, at a half to a quarter of the full size: a bar keeps
+# the same few pixels in them at any resolution.  A quarter of 480x360 left a D10 bar 1.3 px wide,
+# the sweep found none above the sparse points' top, and the full sweep stopped below the upper bars.
+PROBE_WIDTH_PX = 320
+PROBE_SCALES = (0.25, 0.5)
 
 __all__ = ["NEAR_PERCENTILE", "SWEEPS", "ScenePlane", "StereoOptions", "choose_neighbours", "dense_depth_maps",
            "depth_range", "dominant_plane", "plane_near_depth", "drop_grazing", "geometric_filter", "normals_from_depth", "pixel_rays",
@@ -78,15 +83,18 @@ def dense_depth_maps(images: list[np.ndarray], K: np.ndarray | list[np.ndarray],
 
 
 def reach_what_is_seen(images, K, poses, neighbours, points, scene: ScenePlane, fallback, options: StereoOptions,
-                       probes: int = 6, scale: float = 0.25) -> ScenePlane:
+                       probes: int = 6, scale: float | None = None) -> ScenePlane:
     """``scene`` swept up to the top of what a coarse sweep of ``probes`` views, spread over the capture, finds.
 
     SfM finds few features on bars (a mat of identical crossings fails the ratio test), so the
     sparse points alone can leave the bars above the sweep.  A sweep at ``scale`` of the resolution
-    (a sixteenth of the pixels), from the ground up to ``REACH_SHARE`` of the way to the cameras,
-    costs little and sees the bars; the top of the heights its confident pixels take (their
-    ``TOP_PERCENTILE``) raises the full sweep's range.
+    (default: images about ``PROBE_WIDTH_PX`` wide), from the ground up to ``REACH_SHARE`` of the way
+    to the cameras, costs little and sees the bars; the top of the heights its confident pixels take
+    (their ``TOP_PERCENTILE``) raises the full sweep's range.
     """
+    if scale is None:
+        widest = max(np.asarray(image).shape[1] for image in images)
+        scale = float(np.clip(PROBE_WIDTH_PX / widest, *PROBE_SCALES))
     centres = np.array([p[:3, 3] for p in poses])
     wide = scene.with_top(scene.heights[0] + REACH_SHARE * scene.camera_height(centres))
     # pixel i covers [i, i + 1]: coordinates scale exactly

@@ -19,6 +19,7 @@ import pytest
 
 from rebar_synth.common.errors import UserError
 from rebar_synth.recon import dense_cpu as dc
+from rebar_synth.recon.stereo_views import fallback_ranges
 
 WIDTH, HEIGHT = 320, 240
 
@@ -283,6 +284,29 @@ def test_fine_refinement_rounds_a_thin_bar_and_keeps_the_ground_as_it_was(thin_b
     assert results["fine"][0] > -0.7
     assert abs(results["fine"][1]) < 0.35
     assert results["fine"][2] < 1.05 * results["coarse"][2]
+
+
+def test_the_coarse_sweep_finds_a_thin_bar_above_the_sparse_points_and_raises_the_sweep_to_it():
+    """SfM leaves few points on bars, so the sweep's top comes from a coarse sweep.  A D10 bar 65 mm up
+    is 5 px wide here (a D10 at 480 x 360 from 0.7 m): at a quarter of the size it is 1.3 px, too thin
+    to be found, and the sweep would stop below it; at the default probe size it is found.  One probe, the
+    reference: the other four views' outer parts are seen by no neighbour here, unlike a capture's."""
+    top = 0.065
+    scene = Scene([Cylinder([0, 0, top - 0.005], BAR_AXIS, 0.005, Texture(2)),
+                   Plane([0, 0, 0], [0, 0, 1], Texture(3, cells=(0.006, 0.012, 0.024)))],
+                  target=[0, 0, top - 0.005])
+    ground_points = scene.points[scene.points[:, 2] < 0.002]  # none on the bar, as SfM gives on a mat
+    plane = dc.dominant_plane(ground_points, np.array([p[:3, 3] for p in scene.poses]))
+    neighbours = [[v for v in range(5) if v != k] for k in range(5)]
+    reach = {name: dc.reach_what_is_seen(scene.images, scene.K, scene.poses, neighbours, ground_points, plane,
+                                         fallback_ranges(scene.poses), dc.StereoOptions(), probes=1,
+                                         scale=scale).heights[1]
+             for name, scale in (("quarter", 0.25), ("default", None))}
+    print(f"sweep top: sparse points {plane.heights[1] * 1e3:.1f} mm, quarter-size probe {reach['quarter'] * 1e3:.1f} mm, "
+          f"default probe {reach['default'] * 1e3:.1f} mm; bar top {top * 1e3:.0f} mm")
+    # measured: sparse points 6.9, quarter 44.3, default 75.2 mm
+    assert plane.heights[1] < 0.01 and reach["quarter"] < top - 0.01
+    assert top < reach["default"] < top + 0.02
 
 
 def test_plane_normals_within_a_few_degrees(ground):
