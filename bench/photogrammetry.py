@@ -26,13 +26,18 @@ from ..truth.usability import usable_of
 SFM_BASE = ["--layout", "slab", "--param", "bars_x=10", "--param", "bars_y=10", "--seed", "0", "--mode", "sfm-mvs",
             "--views", "48", "--resolution", "640x480", "--apriltag-mm", "80"]
 SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
-SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
-               "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--sampler", "walk",
-               "--distance", "0.5-0.6", "--resolution", "320x240", "--views", "12"]
-# Where the bars stop being reconstructed (issue 15): bar size, spacing, distance and pixels, then the capture
-SWEEPS = [("diameter", "D10,D16,D25,D32"), ("spacing", "0.05,0.1,0.15,0.25"), ("distance", "0.4,0.6,0.8,1.0"),
-          ("resolution", "320x240,480x360,640x480"), ("views", "4,8,12,24"), ("ground", "none,soil,concrete")]
+# A small mat captured as the default captures a slab (lanes from above, 640x480, the views that cover
+# it): each value of a factor changes only that factor, and the capture follows it (a wider mat or a
+# farther camera takes other views, as it would for a user).
+SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4",
+               "--param", "spacing_x_m=0.15", "--param", "spacing_y_m=0.15", "--resolution", "640x480"]
+# Where the bars stop being reconstructed (issue 15): bar size, spacing, distance and pixels.  `sweep`
+# also varies views, ground, preset and render samples; `bench --suite front` charts pixels, samples
+# and views against time.
+SWEEPS = [("diameter", "D10,D16,D25,D32"), ("spacing", "0.05,0.15,0.25"), ("distance", "0.4,0.7,1.0"),
+          ("resolution", "320x240,480x360,640x480")]
 SWEEP_SEEDS = 2
+SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
 SAMPLE_MINUTES_TARGET = 6.0  # issue 15's targets, from here to FATTENED_TARGET
 ACCURACY_TARGET_MM = 1.0
@@ -176,6 +181,11 @@ def sweep_finding(table: list[dict]) -> str:
         usable_runs = round(t["success_rate"] * t["runs"])
         sentences.append(f"at {t['value']}, {usable_runs} of {t['runs']} runs usable, {t['reconstructed']} "
                          f"reconstructed ({'; '.join(t['reasons']) or 'no reason recorded'})")
+    thin = [t["value"] for t in table if t["completeness_bars"] is not None
+            and t["completeness_bars"] < usability.MIN_BAR_COMPLETENESS]
+    if thin:
+        sentences.append(f"the bars stop being reconstructed (under {usability.MIN_BAR_COMPLETENESS:.0%} of their "
+                         f"visible surface on average) at {', '.join(thin)}")
     none_made = [t["value"] for t in table if t["reconstructed"] == 0]
     if none_made:
         sentences.append(f"at {', '.join(none_made)} no run made a cloud: the sample holds the capture and the "
@@ -208,8 +218,10 @@ def sweep_table(factor: str, table: list[dict]) -> list[str]:
 def sweep_intro() -> list[str]:
     options = PhotogrammetryOptions()
     return ["", f"## Stability: where sfm-mvs fails (small scene, {SWEEP_SEEDS} seeds per value)", "",
-            f"`sweep --factor F {' '.join(SWEEP_SCENE)} --seeds {SWEEP_SEEDS} --out benchmarks/` "
-            f"(the tests' scene). A reconstruction fails when SfM registers under {options.min_registered:.0%} of "
+            f"`sweep --factor F {' '.join(SWEEP_SCENE)} --seeds {SWEEP_SEEDS} --seed {SWEEP_FIRST_SEED} --out benchmarks/`: "
+            "a 4 x 4 mat at 150 mm, captured as `sample` captures a slab (lanes from above, the views that cover "
+            "it), one factor changed at a time. A reconstruction fails when SfM registers under "
+            f"{options.min_registered:.0%} of "
             f"the images, the aligned cameras are over {MAX_CAMERA_RMSE_MM:g} mm RMS from the truth, or fusion "
             f"keeps under {MIN_DENSE_POINTS} points; the sample then has status `failed`, its reason, and no "
             f"points. A run succeeds only when its output is usable: {USABLE_RULE}; means are over the runs that "
@@ -219,6 +231,6 @@ def sweep_intro() -> list[str]:
 def run_sweep_suite(folder: Path) -> str:
     lines = sweep_intro()
     for factor, values in SWEEPS:
-        rows = run_sweep(folder, factor, values.split(","), SWEEP_SEEDS, 0, SWEEP_SCENE)
+        rows = run_sweep(folder, factor, values.split(","), SWEEP_SEEDS, SWEEP_FIRST_SEED, SWEEP_SCENE)
         lines += sweep_table(factor, summary(values.split(","), rows))
     return "\n".join(lines)

@@ -230,7 +230,7 @@ def test_the_sfm_table_splits_fattening_into_the_air_and_the_steel(depth_metrics
 
 # ------------------------------------------------------------------ sweep
 
-def sweep_rows(depth_metrics, accuracy: dict, usable: dict, failed=()) -> list[dict]:
+def sweep_rows(depth_metrics, accuracy: dict, usable: dict, failed=(), bars: dict | None = None) -> list[dict]:
     rows = []
     for value in accuracy:
         for seed in (0, 1):
@@ -240,6 +240,8 @@ def sweep_rows(depth_metrics, accuracy: dict, usable: dict, failed=()) -> list[d
                 metrics.pop("quality")
             else:
                 metrics = sfm_metrics(depth_metrics, quality__accuracy_median_mm=accuracy[value])
+                if bars:
+                    metrics["quality"]["completeness_bars"] = bars[value]
                 metrics["usable"] = usable_block(usable[value], [] if usable[value] else
                                                  ["the cloud covers 0.0% of the visible bar surface, under 50%"])
             rows.append(sweep_row("views", value, seed, metrics))
@@ -265,6 +267,10 @@ def test_the_sweep_finding_is_built_from_its_lines(depth_metrics):
     none_made = photogrammetry.sweep_finding(summary(["none", "soil"], sweep_rows(
         depth_metrics, {"none": None, "soil": 0.4}, {"none": False, "soil": True}, failed=("none",))))
     assert "at none no run made a cloud" in none_made and "ranges" not in none_made
+    thin = photogrammetry.sweep_finding(summary(["D10", "D16", "D32"], sweep_rows(
+        depth_metrics, {"D10": 0.9, "D16": 0.5, "D32": 0.4}, {"D10": False, "D16": True, "D32": True},
+        bars={"D10": 0.12, "D16": 0.49, "D32": 0.8})))
+    assert "the bars stop being reconstructed (under 50% of their visible surface on average) at D10, D16" in thin
 
 
 def test_the_sweep_table_prints_usable_and_reconstructed(depth_metrics):
