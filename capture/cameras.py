@@ -9,7 +9,7 @@ centre at (i + 0.5, j + 0.5), as in COLMAP, so cx = width / 2.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -22,6 +22,10 @@ PHONE_EQUIVALENT_FOCAL_MM = 26.0
 LANE_ANGLE_DEG = 10.0  # between neighbouring frames of a lane, seen from the mat
 WALK_STEP_MM = 75.0  # a person's frames along a walk, unless spread round the loop
 LOOP = "loop"
+AUTO_VIEWS = "auto"  # as many views as the sampler takes to cover the structure (with_views_for)
+DEFAULT_VIEWS = 48  # the synthetic-data paper's 48-79 phone views; a count any orbit spreads over the whole
+MIN_AUTO_VIEWS = 24
+MAX_VIEWS = 2000
 FULL_FRAME_DIAGONAL_MM = math.hypot(36.0, 24.0)
 OPENCV_TO_BLENDER = np.diag([1.0, -1.0, -1.0, 1.0])
 
@@ -157,7 +161,7 @@ def sample_for_seed(seed: int, bars, bar_distance, intrinsics: Intrinsics, setti
 @dataclass(frozen=True)
 class CaptureSettings:
     sampler: str = "orbit"
-    views: int = 48
+    views: int | str = DEFAULT_VIEWS  # or AUTO_VIEWS, resolved by with_views_for before sampling
     distance_m: tuple = (0.6, 0.8)  # camera to the structure's bounding box (walk: to its footprint)
     elevation_deg: tuple = (30.0, 60.0)
     step_m: float | str = WALK_STEP_MM / 1000  # walk: path length between frames, or LOOP: round the whole loop
@@ -169,8 +173,7 @@ class CaptureSettings:
     def check(self) -> "CaptureSettings":
         if self.sampler not in SAMPLERS:
             raise UserError(f"{self.sampler!r} is not a sampler; allowed: {', '.join(SAMPLERS)}", field="capture.sampler")
-        if not isinstance(self.views, int) or not 1 <= self.views <= 2000:
-            raise UserError(f"{self.views!r} is not allowed; allowed: 1 to 2000 views", field="capture.views")
+        check_views(self.views, "capture.views")
         lo, hi = self.distance_m
         if not (0.05 <= lo <= hi <= 50.0):
             raise UserError(f"{lo}-{hi} m is not allowed; allowed: 0.05 <= near <= far <= 50 m",
@@ -181,6 +184,13 @@ class CaptureSettings:
         if self.step_m != LOOP:
             check_walk_step(self.step_m * 1000)
         return self
+
+
+def check_views(views, field: str) -> None:
+    if views == AUTO_VIEWS:
+        return
+    if isinstance(views, bool) or not isinstance(views, int) or not 1 <= views <= MAX_VIEWS:
+        raise UserError(f"{views!r} is not allowed; allowed: 1 to {MAX_VIEWS} views, or {AUTO_VIEWS}", field=field)
 
 
 def check_walk_step(step_mm) -> None:
@@ -317,23 +327,52 @@ def _lanes(structure: Structure, settings: CaptureSettings, rng, count: int):
 _SAMPLE = {"orbit": _orbit, "hemisphere": _hemisphere, "walk": _walk, "lanes": _lanes}
 
 
+def with_views_for(structure: Structure, intrinsics: Intrinsics, settings: CaptureSettings) -> CaptureSettings:
+    """``settings`` with ``views`` AUTO_VIEWS resolved: as many as the sampler takes to go all across
+    (lanes) or all round (walk at a step) this structure, at least ``MIN_AUTO_VIEWS``; samplers that
+    spread any count over the whole (orbit, hemisphere, a walk round the loop) take ``DEFAULT_VIEWS``."""
+    if settings.views != AUTO_VIEWS:
+        return settings
+    needed = _views_needed(structure, intrinsics, settings)
+    views = DEFAULT_VIEWS if needed is None else min(MAX_VIEWS, max(MIN_AUTO_VIEWS, needed[0]))
+    return replace(settings, views=views)
+
+
 def views_to_cover(structure: Structure, intrinsics: Intrinsics, settings: CaptureSettings) -> dict | None:
     """How many views this sampler takes to go all round (walk) or all across (lanes) this structure,
     and how much of that the requested views cover: what a person needs to be told before walking a
     site-size slab with too few photographs.  None for samplers that spread any count over the whole."""
+    settings = with_views_for(structure, intrinsics, settings)
+    if settings.sampler == "walk" and settings.step_m == LOOP:
+        loop_m = _walk_loop_m(structure, settings)
+        return {"views": settings.views, "views_to_cover": settings.views, "covered_share": 1.0,
+                "what": f"the {loop_m:.1f} m walk round it, a frame every {loop_m / settings.views * 1000:.0f} mm",
+                "hint": ""}
+    needed = _views_needed(structure, intrinsics, settings)
+    if needed is None:
+        return None
+    needed, what, hint = needed
+    return {"views": settings.views, "views_to_cover": needed, "covered_share": round(min(1.0, settings.views / needed), 3),
+            "what": what, "hint": hint}
+
+
+def _walk_loop_m(structure: Structure, settings: CaptureSettings) -> float:
+    """The length of the ellipse a walk follows round the structure's footprint (Ramanujan's formula)."""
+    half = structure.size[:2] / 2
     distance = float(np.mean(settings.distance_m))
-    if settings.sampler == "walk":
-        half = structure.size[:2] / 2
-        standoff = distance if structure.is_tall else distance * math.cos(math.radians(45))
-        a, b = half + standoff
-        loop_m = math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
-        if settings.step_m == LOOP:
-            return {"views": settings.views, "views_to_cover": settings.views, "covered_share": 1.0,
-                    "what": f"the {loop_m:.1f} m walk round it, a frame every {loop_m / settings.views * 1000:.0f} mm",
-                    "hint": ""}
+    standoff = distance if structure.is_tall else distance * math.cos(math.radians(45))
+    a, b = half + standoff
+    return math.pi * (3 * (a + b) - math.sqrt((3 * a + b) * (a + 3 * b)))
+
+
+def _views_needed(structure: Structure, intrinsics: Intrinsics, settings: CaptureSettings):
+    """(views, what they cover, the hint to give) for a walk at a step and for lanes; None otherwise."""
+    distance = float(np.mean(settings.distance_m))
+    if settings.sampler == "walk" and settings.step_m != LOOP:
+        loop_m = _walk_loop_m(structure, settings)
         needed = math.ceil(loop_m / settings.step_m)
         what = f"the {loop_m:.1f} m walk round it at a frame every {settings.step_m * 1000:.0f} mm"
-        hint = f"--views {needed} covers it all, or --walk-step-mm loop spreads these round it"
+        hint = f"--views {needed} (or auto) covers it all, or --walk-step-mm loop spreads these round it"
     elif settings.sampler == "lanes":
         axis = 0 if structure.size[0] >= structure.size[1] else 1
         along, across = structure.size[axis], structure.size[1 - axis]
@@ -342,11 +381,10 @@ def views_to_cover(structure: Structure, intrinsics: Intrinsics, settings: Captu
         lanes = max(1, math.ceil(across / (LANE_OVERLAP * footprint_across)))
         needed = lanes * (math.floor(along / spacing) + 1)
         what = f"{lanes} lane{'s' if lanes > 1 else ''} across it, each point of the mat in two"
-        hint = f"--views {needed} covers it all"
+        hint = f"--views {needed} (or auto) covers it all"
     else:
         return None
-    return {"views": settings.views, "views_to_cover": needed, "covered_share": round(min(1.0, settings.views / needed), 3),
-            "what": what, "hint": hint}
+    return needed, what, hint
 
 
 LANE_OVERLAP = 0.5  # lanes half an image width apart: every point of the mat in two lanes' views
@@ -390,7 +428,7 @@ def sample_cameras(structure: Structure, intrinsics: Intrinsics, settings: Captu
     A walk keeps walking: a rejected frame is skipped and the path goes on.
     Orbit and hemisphere replace rejected views by fresh draws in the same shell.
     """
-    settings.check()
+    settings = with_views_for(structure, intrinsics, settings.check())
     accepted, rejected = [], {}
 
     def consider(candidates):

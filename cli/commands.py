@@ -63,7 +63,7 @@ def cmd_sample(args) -> int:
         return EXIT_UNUSABLE
     labels = metrics["labels"]
     print(f"wrote {args.out}: {metrics['points']:,} points ({labels['rebar_points']:,} on {labels['instances']} bars), "
-          f"{options.views} views, mode {options.mode}, {metrics['total_seconds']:.1f} s{_bar_quality(metrics)}")
+          f"{metrics['capture']['views']} views, mode {options.mode}, {metrics['total_seconds']:.1f} s{_bar_quality(metrics)}")
     coverage = metrics.get("capture_coverage")
     if coverage and coverage["covered_share"] < 1:
         print(f"note: {coverage['views']} views cover {coverage['covered_share']:.0%} of {coverage['what']}; "

@@ -10,7 +10,7 @@ import json
 import math
 from pathlib import Path
 
-from ..capture.cameras import LOOP, SAMPLERS, WALK_STEP_MM
+from ..capture.cameras import AUTO_VIEWS, LOOP, MAX_VIEWS, SAMPLERS, WALK_STEP_MM
 from ..capture.render_presets import NAMES as RENDER_PRESETS
 from ..common.errors import UserError
 from ..formats import scans
@@ -419,10 +419,11 @@ def _scene_arguments(parser) -> None:
 
 def _capture_arguments(parser) -> None:
     parser.add_argument("--quality", choices=tuple(quality_presets.QUALITIES),
-                        help="fast (depth, 24 views, no beauty images), balanced (depth, 48 views, images) or "
-                             "faithful (sfm-mvs, 48 views); the options below override it")
+                        help="fast (depth, 24 views, no beauty images), balanced (depth, auto views, images) or "
+                             "faithful (sfm-mvs, auto views); the options below override it")
     parser.add_argument("--mode", choices=MODES, help="reconstruction mode (default: sfm-mvs)")
-    parser.add_argument("--views", type=int, help="camera views (default 48, the paper's 48-79)")
+    parser.add_argument("--views", help="camera views, or auto (default): as many as the sampler takes to cover "
+                                        "the bars (lanes over a slab, a walk at its step), 48 for an orbit (the paper's 48-79)")
     parser.add_argument("--resolution", help="WxH in pixels (default 640x480)")
     parser.add_argument("--preset", choices=RENDER_PRESETS,
                         help="render preset (default auto: draft, or standard where ribs are modelled)")
@@ -456,6 +457,14 @@ def _capture_arguments(parser) -> None:
 
 # ---------------------------------------------------------------- arguments to options
 
+def _views(text) -> int | str:
+    if text == AUTO_VIEWS or isinstance(text, int):
+        return text
+    if not str(text).isdigit():
+        raise UserError(f"{text!r} is not a view count; allowed: 1 to {MAX_VIEWS}, or {AUTO_VIEWS}", field="--views")
+    return int(text)
+
+
 def _resolution(text: str) -> tuple[int, int]:
     width, sep, height = text.lower().partition("x")
     if not sep or not width.isdigit() or not height.isdigit():
@@ -488,6 +497,7 @@ def sample_options(args) -> SampleOptions:
     chosen = quality_presets.resolve(args.quality, {name: getattr(args, name) for name in quality_presets.DEFAULTS})
     for name, value in chosen.items():  # resolved once, so a dataset forwards the very same settings
         setattr(args, name, value)
+    args.views = _views(args.views)
 
     photogrammetry = PhotogrammetryOptions(pose_source=args.pose_source,
                                            sfm=SfmOptions(matcher=args.matcher, mapper=args.mapper),

@@ -28,13 +28,18 @@ def chosen_sampler(settings, bars) -> str:
     return cam.sampler_for(bars) if settings.sampler == "auto" else settings.sampler
 
 
+def chosen_views(settings) -> int | str:
+    """The panel's view count, or auto (as many as cover the bars) while Auto Views is on."""
+    return cam.AUTO_VIEWS if settings.views_auto else settings.views
+
+
 def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray], str, str]:
     """The intrinsics, camera-to-world poses, the sampler that placed them and what they leave uncovered."""
     from ..truth.ground_truth import BarDistance  # scipy: imported on use, not at register time
 
     bars = bar_models(spec)
     sampler = chosen_sampler(settings, bars)
-    capture = cam.CaptureSettings(sampler=sampler, views=settings.views,
+    capture = cam.CaptureSettings(sampler=sampler, views=chosen_views(settings),
                                   distance_m=(settings.distance_near_m, settings.distance_far_m),
                                   step_m=cam.LOOP if settings.walk_loop else settings.walk_step_mm / 1000).check()
     intrinsics = cam.phone_intrinsics(settings.resolution_x, settings.resolution_y)

@@ -9,6 +9,7 @@ import bpy
 
 from ..common.errors import UserError
 from .background import BackgroundOperator
+from .capture import chosen_views
 
 
 def dataset_command(settings, progress_file: Path) -> list[str]:
@@ -19,7 +20,7 @@ def dataset_command(settings, progress_file: Path) -> list[str]:
     if not dataset.out_dir:
         raise UserError("choose an output folder", field="Output Folder")
     return [*worker_command(), "dataset", "--layout", generate.layout, "--count", str(dataset.count),
-            "--seed", str(generate.seed), "--mode", dataset.mode, "--views", str(capture.views),
+            "--seed", str(generate.seed), "--mode", dataset.mode, "--views", str(chosen_views(capture)),
             "--resolution", f"{capture.resolution_x}x{capture.resolution_y}", "--preset", capture.preset,
             "--sampler", capture.sampler, "--distance", f"{capture.distance_near_m}-{capture.distance_far_m}",
             "--pose-source", dataset.pose_source, *_executor_arguments(dataset),

@@ -13,6 +13,9 @@ class RebarSynthCaptureSettings(StageSettings, bpy.types.PropertyGroup):
         ("hemisphere", "Hemisphere", "A shell between two distances, evenly spread, with jitter"),
         ("walk", "Walk", "A person with a phone walking around the structure, frames 5-10 cm apart"),
         ("lanes", "Lanes", "A person photographing a mat from above, walking lanes along it")])
+    views_auto: BoolProperty(name="Auto Views", default=True,
+                             description="As many views as the sampler takes to cover the bars (--views auto): "
+                                         "lanes over a wide mat take more; an orbit takes 48")
     views: IntProperty(name="Views", min=1, max=2000, default=48)
     distance_near_m: FloatProperty(name="Nearest", min=0.05, max=50.0, default=0.6, unit="LENGTH")
     distance_far_m: FloatProperty(name="Farthest", min=0.05, max=50.0, default=0.8, unit="LENGTH")
@@ -33,7 +36,7 @@ class VIEW3D_PT_rebar_synth_capture(RebarPanel, stage="capture"):
     bl_label = "Capture"
 
     def draw_settings(self, layout, settings):
-        draw_props(layout, settings, ("sampler", "views"))
+        draw_props(layout, settings, ("sampler", "views_auto") if settings.views_auto else ("sampler", "views_auto", "views"))
         draw_props(layout, settings, ("distance_near_m", "distance_far_m"), align=True)
         if settings.sampler == "walk":
             draw_props(layout, settings, ("walk_loop",) if settings.walk_loop else ("walk_loop", "walk_step_mm"))

@@ -6,6 +6,9 @@ which imports this module).  bpy-free."""
 from __future__ import annotations
 
 import json
+
+import numpy as np
+
 from ..capture import cameras as cam, render_presets
 from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
 from ..common.errors import UserError
@@ -26,10 +29,15 @@ STANDING_TAG_HEIGHT = 0.35  # of the structure's height, from its foot
 
 
 def capture_settings(spec: dict, options) -> cam.CaptureSettings:
+    """The sample's capture, its view count resolved where it is auto (a lanes capture of a wide mat
+    takes more views than a narrow one's)."""
+    bars = bar_models(spec)
     distance = options.distance_m or DISTANCE_BY_LAYOUT.get(spec["layout"]["rule"], DEFAULT_DISTANCE)
-    sampler = options.sampler if options.sampler != "auto" else cam.sampler_for(bar_models(spec))
+    sampler = options.sampler if options.sampler != "auto" else cam.sampler_for(bars)
     step = options.walk_step_mm if options.walk_step_mm == cam.LOOP else options.walk_step_mm / 1000
-    return cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance), step_m=step).check()
+    settings = cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance), step_m=step).check()
+    outline = cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3)))
+    return cam.with_views_for(outline, cam.phone_intrinsics(*options.resolution), settings)
 
 
 def prepare_spec(spec: dict, options,

@@ -57,7 +57,7 @@ VISIBLE_SPACING_M = 0.001  # the visible surface's thinning: finer than the tole
 @dataclass(frozen=True)
 class SampleOptions:
     mode: str = "sfm-mvs"
-    views: int = 48
+    views: int | str = cam.AUTO_VIEWS  # or a count; auto: as many as the sampler takes to cover the bars
     resolution: tuple = (640, 480)
     preset: str = "auto"  # a render preset, or auto: from the level of detail (render_presets.resolve)
     samples: int | None = None  # Cycles samples a pixel; None: the preset's
@@ -79,8 +79,7 @@ class SampleOptions:
         w, h = self.resolution
         if not (16 <= w <= 8192 and 16 <= h <= 8192):
             raise UserError(f"{w}x{h} is not allowed; allowed: 16 to 8192 pixels a side", field="--resolution")
-        if not 1 <= self.views <= 2000:
-            raise UserError(f"{self.views} is not allowed; allowed: 1 to 2000 views", field="--views")
+        cam.check_views(self.views, "--views")
         if self.image_format not in ("png", "jpeg"):
             raise UserError(f"{self.image_format!r} is not allowed; allowed: png, jpeg", field="--image-format")
         if self.mode == "sfm-mvs" and self.images is False:

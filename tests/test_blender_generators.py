@@ -361,10 +361,17 @@ def test_sample_cameras_auto_walks_lanes_over_a_slab_and_orbits_a_column(ui):
     capture = bpy.context.scene.rebar_synth.capture
     assert capture.sampler == "auto"
     capture.views, capture.resolution_x, capture.resolution_y = 4, 32, 24
+    capture.views_auto = False  # the count asked for, not as many as cover the mat
     slab = add(bpy, "slab", **SLAB)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     # Four views cannot cover the mat: the status says so, with the count that would.
     assert capture.status.startswith("4 cameras placed (lanes); they cover ") and "views all of it" in capture.status
+    needed = int(capture.status.split(", ")[-1].split(" views")[0])
+    capture.views_auto = True  # as many as cover the mat: the count the status named
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
+    assert capture.status == f"{max(needed, 24)} cameras placed (lanes)"  # 24: MIN_AUTO_VIEWS
+    capture.views_auto = False
+    assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     cameras = bpy.data.collections["Rebar Synth Cameras"].objects
     top = max(v.co.z for o in generators.bars_of(slab) for v in o.data.vertices)
     for camera in cameras:  # above the mat, looking down at it (a Blender camera looks along its -z)
@@ -388,6 +395,7 @@ def test_sample_cameras_asks_before_replacing_cameras_moved_or_changed_by_hand(u
 
     capture = bpy.context.scene.rebar_synth.capture
     capture.views, capture.resolution_x, capture.resolution_y = 3, 32, 24
+    capture.views_auto = False  # the count asked for, not as many as cover the mat
     add(bpy, "slab", **SLAB)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     assert render.changed_cameras() == []  # the button places again without asking
@@ -407,6 +415,7 @@ def test_render_views_renders_and_writes_each_cameras_own_lens_and_resolution(ui
 
     capture = bpy.context.scene.rebar_synth.capture
     capture.views, capture.resolution_x, capture.resolution_y = 2, 32, 24
+    capture.views_auto = False  # the count asked for, not as many as cover the mat
     capture.render_dir = str(tmp_path / "renders")
     add(bpy, "slab", **SLAB)
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}

@@ -86,6 +86,7 @@ def dataset_settings(bpy, out: Path, count: int):
     settings = bpy.context.scene.rebar_synth
     settings.generate.layout, settings.generate.seed = "slab", 0
     settings.capture.views = 4
+    settings.capture.views_auto = False  # the count asked for, not as many as cover the mat
     settings.capture.resolution_x, settings.capture.resolution_y = 160, 120
     settings.dataset.mode, settings.dataset.count, settings.dataset.out_dir = "mesh", count, str(out)
     return settings.dataset
@@ -205,6 +206,7 @@ def test_render_views_renders_one_view_a_tick_and_esc_stops_it(ui, tmp_path):
     settings.generate.params_from_seed, settings.generate.bars_x, settings.generate.bars_y = False, 3, 3
     assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
     settings.capture.views, settings.capture.resolution_x, settings.capture.resolution_y = 2, 32, 24
+    settings.capture.views_auto = False  # the count asked for, not as many as cover the mat
     settings.capture.render_dir = str(tmp_path / "renders")
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     operator = start_modal(bpy, "rebar_synth.render_views")

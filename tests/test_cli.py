@@ -76,6 +76,8 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
     (["frobnicate"], "arguments: argument command"),
     (["sample", "--layout", "slab", "--walk-step-mm", "5"], "--walk-step-mm: 5.0 is not allowed; allowed: 10 to 1000"),
     (["sample", "--layout", "slab", "--walk-step-mm", "far"], "--walk-step-mm: 'far' is not allowed"),
+    (["sample", "--layout", "slab", "--views", "many"], "--views: 'many' is not a view count; allowed: 1 to 2000, or auto"),
+    (["sample", "--layout", "slab", "--views", "0"], "--views: 0 is not allowed; allowed: 1 to 2000 views, or auto"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, field):
     if "--out" not in args and args[0] in ("generate", "sample") and "required" not in field:
@@ -93,12 +95,26 @@ def test_sample_says_when_its_walk_does_not_go_all_the_way_round(tmp_path):
                     "--out", str(tmp_path / "short"))
     assert short.returncode == 0, short.stderr
     # The slab default's loop is 9.6 m: 129 frames 75 mm apart.
-    assert ("note: 12 views cover 9% of the 9.6 m walk round it at a frame every 75 mm; --views 129 covers it all, "
-            "or --walk-step-mm loop spreads these round it") in short.stderr
+    assert ("note: 12 views cover 9% of the 9.6 m walk round it at a frame every 75 mm; --views 129 (or auto) covers "
+            "it all, or --walk-step-mm loop spreads these round it") in short.stderr
     loop = run_cli("sample", "--layout", "slab", "--mode", "mesh", "--sampler", "walk", "--views", "12",
                    "--walk-step-mm", "loop", "--out", str(tmp_path / "loop"))
     assert loop.returncode == 0 and "note:" not in loop.stderr
     assert json.loads((tmp_path / "loop" / "metrics.json").read_text())["capture_coverage"]["covered_share"] == 1.0
+
+
+def test_by_default_the_views_cover_the_mat_however_wide_it_is(tmp_path):
+    """Auto views: a lanes capture of the slab default (seed 0, 2.6 x 1.5 m) takes the 88 views that
+    cover it, where 48 would cover 55 %; a narrower mat takes fewer."""
+    counts = {}
+    for name, extra in (("wide", []), ("narrow", ["--param", "bars_x=4", "--param", "bars_y=4"])):
+        result = run_cli("sample", "--layout", "slab", "--mode", "mesh", *extra, "--out", str(tmp_path / name))
+        assert result.returncode == 0 and "note:" not in result.stderr, result.stderr
+        metrics = json.loads((tmp_path / name / "metrics.json").read_text())
+        assert metrics["capture_coverage"]["covered_share"] == 1.0
+        counts[name] = metrics["capture"]["views"]
+        assert f"{counts[name]} views, mode mesh" in result.stdout
+    assert counts == {"wide": 88, "narrow": 24}  # the narrow mat needs 12: at least MIN_AUTO_VIEWS
 
 
 def test_a_failed_run_keeps_what_was_already_written(tmp_path):
@@ -148,10 +164,10 @@ def test_the_blender_entry_script_runs_the_same_command_line(tmp_path):
 
 
 @pytest.mark.parametrize("extra, expected", [
-    ([], {"mode": "sfm-mvs", "views": 48, "resolution": (640, 480), "preset": "auto", "images": None}),
+    ([], {"mode": "sfm-mvs", "views": "auto", "resolution": (640, 480), "preset": "auto", "images": None}),
     (["--quality", "fast"], {"mode": "depth", "views": 24, "images": False}),
     (["--quality", "faithful", "--views", "12"], {"mode": "sfm-mvs", "views": 12, "images": True}),
-    (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": 48, "images": False}),
+    (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": "auto", "images": False}),
 ])
 def test_quality_presets_fill_only_what_was_not_given(extra, expected):
     from rebar_synth.cli.parser import build_parser, sample_options

@@ -126,6 +126,7 @@ def test_capture_operators_place_and_render_the_cameras(empty_blend, tmp_path):
         generate.params_from_seed, generate.bars_x, generate.bars_y = False, 3, 3
         assert bpy.ops.rebar_synth.generate_scene() == {"FINISHED"}
         capture.views, capture.resolution_x, capture.resolution_y = 3, 160, 120
+        capture.views_auto = False  # the count asked for, not as many as cover the mat
         capture.distance_near_m, capture.distance_far_m = 0.5, 0.6
         assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
         cameras = sorted(bpy.data.collections["Rebar Synth Cameras"].objects, key=lambda o: o.name)
@@ -149,6 +150,7 @@ def test_headless_the_dataset_operator_waits_for_its_background_run(empty_blend,
     try:
         settings = bpy.context.scene.rebar_synth
         settings.dataset.mode, settings.dataset.count, settings.capture.views = "mesh", 2, 4
+        settings.capture.views_auto = False  # the count asked for, not as many as cover the mat
         settings.capture.resolution_x, settings.capture.resolution_y = 160, 120
         settings.dataset.out_dir = str(tmp_path / "dataset")
         assert bpy.ops.rebar_synth.generate_dataset() == {"FINISHED"}
