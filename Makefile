@@ -16,7 +16,7 @@ $(STAMP): requirements.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m rebar_synth sample --layout slab --seed 0 --mode sfm-mvs --views 48 --resolution 480x360 --apriltag-mm 80 --out out/demo
+	$(PY) -m rebar_synth sample --layout slab --seed 0 --mode sfm-mvs --resolution 480x360 --apriltag-mm 80 --out out/demo
 
 # Each test file runs whole in one of two workers: its module fixtures (a rendered sample) are made once.
 test: $(STAMP)
