@@ -137,12 +137,24 @@ def registered_views(reconstruction) -> list:
              poses[name]) for name in sorted(poses)]
 
 
+# The sweep's depth and height ranges end at the last few sparse points (bars give SfM few), so a few
+# mistriangulated ones can stretch them: on a small mat twelve two-view points 1.85 px off (the rest
+# a median 0.15 px) put the top 0.38 m over a 0.07 m mat, and the sweep spent its planes on the air.
+MAX_RANGING_ERROR_PX = 1.0
+
+
+def ranging_points(reconstruction) -> np.ndarray:
+    """The sparse points that bound the sweep: those that reproject within ``MAX_RANGING_ERROR_PX``."""
+    points = [point.xyz for point in reconstruction.points3D.values() if point.error <= MAX_RANGING_ERROR_PX]
+    return np.array(points).reshape(-1, 3)
+
+
 def _cpu_depth_maps(workspace: Path, reconstruction, stereo_options, progress) -> None:
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
     views = registered_views(reconstruction)
     images = [cv2.imread(str(workspace / "images" / name), cv2.IMREAD_COLOR)[..., ::-1] for name, _, _ in views]
-    sparse_points = np.array([point.xyz for point in reconstruction.points3D.values()]).reshape(-1, 3)
+    sparse_points = ranging_points(reconstruction)
     # each image with its own camera: the undistorted workspace holds one per camera model
     maps = dense_cpu.dense_depth_maps(images, [K for _, K, _ in views], [pose for _, _, pose in views], sparse_points,
                                       stereo_options or dense_cpu.StereoOptions(), progress=progress)

@@ -95,6 +95,21 @@ def test_the_sample_keeps_the_aligned_sparse_model_and_per_stage_times(sfm_sampl
     assert not (sfm_sample / ".photogrammetry").exists()
 
 
+def test_the_sweep_is_bounded_by_the_sparse_points_that_reproject_well(sfm_sample):
+    """A few mistriangulated two-view points would stretch the sweep far over the mat: the ranging
+    points are those within MAX_RANGING_ERROR_PX, and on the small scene that is nearly all of them."""
+    model = pycolmap.Reconstruction(sfm_sample / "sparse")
+    kept = dense.ranging_points(model)
+    errors = np.array([p.error for p in model.points3D.values()])
+    assert len(kept) == np.sum(errors <= dense.MAX_RANGING_ERROR_PX) >= 0.9 * len(errors)
+    top = max(bar.points[:, 2].max() + bar.radius for bar in bar_models(json.loads((sfm_sample / "spec.json").read_text())))
+    assert np.sort(kept[:, 2])[-5] < top + 0.02  # the fifth highest: as high as the sweep's range may end
+    stray = pycolmap.Reconstruction()
+    for z, error in ((0.05, 0.2), (0.40, 1.9)):
+        stray.points3D[stray.add_point3D(np.array([0.0, 0.0, z]), pycolmap.Track(), np.zeros(3, np.uint8))].error = error
+    assert dense.ranging_points(stray).tolist() == [[0.0, 0.0, 0.05]]
+
+
 def test_pose_source_apriltag_places_the_model_without_the_true_cameras(tmp_path):
     out = tmp_path / "tag"
     result = run_cli("sample", *SMALL, "--pose-source", "apriltag", "--apriltag-mm", "150", "--out", str(out),
