@@ -419,8 +419,8 @@ def _scene_arguments(parser) -> None:
 
 def _capture_arguments(parser) -> None:
     parser.add_argument("--quality", choices=tuple(quality_presets.QUALITIES),
-                        help="fast (depth, 24 views, no beauty images), balanced (depth, auto views, images) or "
-                             "faithful (sfm-mvs, auto views); the options below override it")
+                        help="fast (depth, 24 views, no beauty images), balanced (depth, 48 views, images) or "
+                             "faithful (sfm-mvs, 48 views); the options below override it")
     parser.add_argument("--mode", choices=MODES, help="reconstruction mode (default: sfm-mvs)")
     parser.add_argument("--views", help="camera views, or auto (default): as many as the sampler takes to cover "
                                         "the bars (lanes over a slab, a walk at its step), 48 for an orbit (the paper's 48-79)")

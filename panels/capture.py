@@ -36,7 +36,10 @@ class VIEW3D_PT_rebar_synth_capture(RebarPanel, stage="capture"):
     bl_label = "Capture"
 
     def draw_settings(self, layout, settings):
-        draw_props(layout, settings, ("sampler", "views_auto") if settings.views_auto else ("sampler", "views_auto", "views"))
+        draw_props(layout, settings, ("sampler", "views_auto"))
+        count = layout.row()
+        count.enabled = not settings.views_auto  # shown greyed while Auto Views picks the count
+        count.prop(settings, "views")
         draw_props(layout, settings, ("distance_near_m", "distance_far_m"), align=True)
         if settings.sampler == "walk":
             draw_props(layout, settings, ("walk_loop",) if settings.walk_loop else ("walk_loop", "walk_step_mm"))

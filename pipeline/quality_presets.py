@@ -12,11 +12,12 @@ QUALITIES = {
     # Simulated depth without beauty images: labelled points in seconds, for volume.
     "fast": {"mode": "depth", "views": 24, "resolution": "640x480", "preset": "auto", "images": False},
     # Simulated depth on every view with the renders and masks (COCO) a 2D network also trains on.
-    "balanced": {"mode": "depth", "views": "auto", "resolution": "640x480", "preset": "auto", "images": True},
+    "balanced": {"mode": "depth", "views": 48, "resolution": "640x480", "preset": "auto", "images": True},
     # Photogrammetry as users reconstruct: SfM + dense MVS on the renders, the cloud's real defects.
-    "faithful": {"mode": "sfm-mvs", "views": "auto", "resolution": "640x480", "preset": "auto", "images": True},
+    "faithful": {"mode": "sfm-mvs", "views": 48, "resolution": "640x480", "preset": "auto", "images": True},
 }
-# Views "auto": as many as the sampler takes to cover the bars (capture/cameras.py with_views_for).
+# Each quality is a point of the trade-off front, measured at its own view count; without one, the views
+# are "auto": as many as the sampler takes to cover the bars (capture/cameras.py with_views_for).
 DEFAULTS = {"mode": "sfm-mvs", "views": "auto", "resolution": "640x480", "preset": "auto", "images": None}
 
 

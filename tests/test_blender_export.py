@@ -46,6 +46,7 @@ def hand_edited_scene(bpy, views=2, lens_mm=None):
     bars["Bar 01003"].users_collection[0].objects.link(copy)
     capture = bpy.context.scene.rebar_synth.capture
     capture.views, capture.resolution_x, capture.resolution_y = views, 64, 48
+    capture.views_auto = False  # the count asked for, not as many as cover the mat
     assert bpy.ops.rebar_synth.validate_scene() == {"FINISHED"}
     assert bpy.ops.rebar_synth.sample_cameras() == {"FINISHED"}
     if lens_mm:

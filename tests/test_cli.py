@@ -167,7 +167,7 @@ def test_the_blender_entry_script_runs_the_same_command_line(tmp_path):
     ([], {"mode": "sfm-mvs", "views": "auto", "resolution": (640, 480), "preset": "auto", "images": None}),
     (["--quality", "fast"], {"mode": "depth", "views": 24, "images": False}),
     (["--quality", "faithful", "--views", "12"], {"mode": "sfm-mvs", "views": 12, "images": True}),
-    (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": "auto", "images": False}),
+    (["--quality", "balanced", "--mode", "mesh", "--no-images"], {"mode": "mesh", "views": 48, "images": False}),
 ])
 def test_quality_presets_fill_only_what_was_not_given(extra, expected):
     from rebar_synth.cli.parser import build_parser, sample_options
