@@ -31,12 +31,10 @@ SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
 # farther camera takes other views, as it would for a user).
 SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4",
                "--param", "spacing_x_m=0.15", "--param", "spacing_y_m=0.15", "--resolution", "640x480"]
-# Where the bars stop being reconstructed (issue 15): bar size, spacing, distance and pixels.  `sweep`
-# also varies views, ground, preset and render samples; `bench --suite front` charts pixels, samples
-# and views against time.
-# The scene's own values (150 mm, 0.6-0.8 m, 640x480) are the diameter rows'.
-SWEEPS = [("diameter", "D10,D16,D32"), ("spacing", "0.05,0.25"), ("distance", "0.4,1.0"),
-          ("resolution", "320x240,480x360")]
+# Where the bars stop being reconstructed (issue 15): bar size and pixels.  `sweep` also varies spacing,
+# distance, views, ground, preset and render samples; `bench --suite front` charts pixels, samples
+# and views against time.  The scene's own 640x480 is the diameter rows'.
+SWEEPS = [("diameter", "D10,D16,D32"), ("resolution", "320x240,480x360")]
 SWEEP_SEEDS = 2
 SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
