@@ -139,6 +139,11 @@ def bar_bounds(bars) -> tuple[np.ndarray, np.ndarray]:
     return low, high
 
 
+def outline_of(bars) -> Structure:
+    """The bars' bounds alone, without surface samples: enough to plan how many views cover them."""
+    return Structure(*bar_bounds(bars), np.empty((0, 3)))
+
+
 def structure_of(bars, rng: np.random.Generator, samples: int = 20_000) -> Structure:
     """The bounds of analytic bars and points on their surfaces."""
     return Structure(*bar_bounds(bars), sample_surface(bars, samples, rng=rng).points)

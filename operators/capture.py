@@ -44,7 +44,7 @@ def sample_views(spec: dict, settings) -> tuple[cam.Intrinsics, list[np.ndarray]
                                   step_m=cam.LOOP if settings.walk_loop else settings.walk_step_mm / 1000).check()
     intrinsics = cam.phone_intrinsics(settings.resolution_x, settings.resolution_y)
     views = cam.sample_for_seed(spec["seed"], bars, BarDistance(bars), intrinsics, capture)
-    coverage = cam.views_to_cover(cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3))), intrinsics, capture)
+    coverage = cam.views_to_cover(cam.outline_of(bars), intrinsics, capture)
     short = (f"; they cover {coverage['covered_share']:.0%} of {coverage['what']}, {coverage['views_to_cover']} "
              f"views all of it" if coverage and coverage["covered_share"] < 1 else "")
     return intrinsics, [v["camera_to_world_opencv"] for v in views], sampler, short

@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
 from ..capture import cameras as cam, render_presets
 from ..capture.apriltag import CARD_QUIET_ZONE_CELLS, texture_side_m
 from ..common.errors import UserError
@@ -36,8 +34,7 @@ def capture_settings(spec: dict, options) -> cam.CaptureSettings:
     sampler = options.sampler if options.sampler != "auto" else cam.sampler_for(bars)
     step = options.walk_step_mm if options.walk_step_mm == cam.LOOP else options.walk_step_mm / 1000
     settings = cam.CaptureSettings(sampler=sampler, views=options.views, distance_m=tuple(distance), step_m=step).check()
-    outline = cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3)))
-    return cam.with_views_for(outline, cam.phone_intrinsics(*options.resolution), settings)
+    return cam.with_views_for(cam.outline_of(bars), cam.phone_intrinsics(*options.resolution), settings)
 
 
 def prepare_spec(spec: dict, options,

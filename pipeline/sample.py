@@ -146,7 +146,7 @@ def run_sample(spec: dict, options: SampleOptions, out: Path, progress: Callable
             phone = cam.phone_intrinsics(*options.resolution)
             settings = capture_settings(spec, options)
             views = stages.run("cameras", cam.sample_for_seed, spec["seed"], bars, distance, phone, settings)
-            coverage = cam.views_to_cover(cam.Structure(*cam.bar_bounds(bars), np.empty((0, 3))), phone, settings)
+            coverage = cam.views_to_cover(cam.outline_of(bars), phone, settings)
             poses = [v["camera_to_world_opencv"] for v in views]
             intrinsics = cam.per_view(phone, len(poses))
         names = [f"images/{k:04d}{'.jpg' if options.image_format == 'jpeg' else '.png'}" for k in range(len(poses))]
