@@ -27,14 +27,16 @@ SFM_BASE = ["--layout", "slab", "--param", "bars_x=10", "--param", "bars_y=10", 
             "--views", "48", "--resolution", "640x480", "--apriltag-mm", "80"]
 SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
 # A small mat captured as the default captures a slab (lanes from above, 640x480, the views that cover
-# it): each value of a factor changes only that factor, and the capture follows it (a wider mat or a
-# farther camera takes other views, as it would for a user).
+# it): each value of a factor changes only that factor, and the capture follows it (a farther camera
+# takes other views, as it would for a user).
 SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4",
                "--param", "spacing_x_m=0.15", "--param", "spacing_y_m=0.15", "--resolution", "640x480"]
-# Where the bars stop being reconstructed (issue 15): bar size and pixels.  `sweep` also varies spacing,
-# distance, views, ground, preset and render samples; `bench --suite front` charts pixels, samples
-# and views against time.  The scene's own 640x480 is the diameter rows'.
-SWEEPS = [("diameter", "D10,D16,D32"), ("resolution", "320x240,480x360")]
+SWEEP_MAT_M = 0.45  # the spacing rows keep the mat this wide: the bar count follows the spacing, the capture does not
+# Where the bars stop being reconstructed (issue 15): bar size, pixels, bar spacing and camera distance.
+# `sweep` also varies views, ground, preset and render samples; `bench --suite front` charts pixels,
+# samples and views against time.  The scene's own 640x480 is the diameter rows'.
+SWEEPS = {"diameter": "D10,D16,D32", "resolution": "320x240,480x360", "spacing": "0.05,0.1,0.15,0.25",
+          "distance": "0.4,0.7,1.0"}
 SWEEP_SEEDS = 2
 SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
@@ -204,32 +206,52 @@ def sweep_finding(table: list[dict]) -> str:
 def sweep_table(factor: str, table: list[dict]) -> list[str]:
     lines = [f"### {factor}", "", f"![{factor}](benchmarks/sweep_{factor}.png)", "",
              "| value | usable | reconstructed | median accuracy mm | completeness | bar completeness | fattened | "
-             "camera RMSE mm | why not usable |", "|---|---|---|---|---|---|---|---|---|"]
+             "camera RMSE mm | worst seed: bar completeness | why not usable |", "|---|---|---|---|---|---|---|---|---|---|"]
     for line in table:
         lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
                      f"{line['reconstructed']} of {line['runs']} | {_cell(line['accuracy_median_mm'])} | "
                      f"{_cell(line['completeness'], '{:.1%}')} | {_cell(line['completeness_bars'], '{:.1%}')} | "
                      f"{_cell(line.get('fattened_share'), '{:.1%}')} | "
-                     f"{_cell(line['camera_rmse_mm'])} | {'; '.join(line['reasons']) or '-'} |")
+                     f"{_cell(line['camera_rmse_mm'])} | {_worst_cell(line.get('worst'))} | "
+                     f"{'; '.join(line['reasons']) or '-'} |")
     return lines + ["", f"Finding: {sweep_finding(table)}.", ""]
 
 
-def sweep_intro() -> list[str]:
+def _worst_cell(run: dict | None) -> str:
+    if run is None:
+        return "-"
+    if run["status"] != "ok":
+        return f"seed {run['seed']}: no cloud"
+    return f"seed {run['seed']}: {_cell(run.get('completeness_bars'), '{:.1%}')}"
+
+
+def sweep_intro() -> str:
     options = PhotogrammetryOptions()
-    return ["", f"## Stability: where sfm-mvs fails (small scene, {SWEEP_SEEDS} seeds per value)", "",
+    return "\n".join(["", f"## Stability: where sfm-mvs fails (small scene, {SWEEP_SEEDS} seeds per value)", "",
             f"`sweep --factor F {' '.join(SWEEP_SCENE)} --seeds {SWEEP_SEEDS} --seed {SWEEP_FIRST_SEED} --out benchmarks/`: "
             "a 4 x 4 mat at 150 mm, captured as `sample` captures a slab (lanes from above, the views that cover "
-            "it), one factor changed at a time. A reconstruction fails when SfM registers under "
+            f"it), one factor changed at a time; the spacing rows keep the mat {SWEEP_MAT_M:g} m wide, so the bar "
+            "count follows the spacing. Each factor's table below is its own section, stamped with the run that "
+            "measured it (`bench --suite sweep --factor F` reruns one). A reconstruction fails when SfM registers under "
             f"{options.min_registered:.0%} of "
             f"the images, the aligned cameras are over {MAX_CAMERA_RMSE_MM:g} mm RMS from the truth, or fusion "
             f"keeps under {MIN_DENSE_POINTS} points; the sample then has status `failed`, its reason, and no "
             f"points. A run succeeds only when its output is usable: {USABLE_RULE}; means are over the runs that "
-            "reconstructed.", ""]
+            "reconstructed, and the worst seed is the one with the least of the bars.", ""])
 
 
-def run_sweep_suite(folder: Path) -> str:
-    lines = sweep_intro()
-    for factor, values in SWEEPS:
-        rows = run_sweep(folder, factor, values.split(","), SWEEP_SEEDS, SWEEP_FIRST_SEED, SWEEP_SCENE)
-        lines += sweep_table(factor, summary(values.split(","), rows))
-    return "\n".join(lines)
+def bars_across(value: str) -> list[str]:
+    """The bar counts that keep the spacing rows' mat ``SWEEP_MAT_M`` wide at spacing ``value`` (m)."""
+    count = max(2, round(SWEEP_MAT_M / float(value)) + 1)
+    return ["--param", f"bars_x={count}", "--param", f"bars_y={count}"]
+
+
+def run_sweep_suite(folder: Path, factors=tuple(SWEEPS)) -> dict[str, str]:
+    """The sweep's sections: its introduction and one table per factor, keyed by section name."""
+    sections = {"sweep": sweep_intro()}
+    for factor in factors:
+        values = SWEEPS[factor].split(",")
+        rows = run_sweep(folder, factor, values, SWEEP_SEEDS, SWEEP_FIRST_SEED, SWEEP_SCENE,
+                         also=bars_across if factor == "spacing" else None)
+        sections[f"sweep-{factor}"] = "\n".join(["", *sweep_table(factor, summary(values, rows))])
+    return sections

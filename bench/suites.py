@@ -14,13 +14,14 @@ from ..formats.staged import write_text
 from . import build_suite, front_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, site_suite, tradeoffs
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
-ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "photos", "site"))  # `--suite all`: these are their own runs
+ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "photos", "site")
+            and not s.startswith("sweep-"))  # `--suite all`: these are their own runs
 
 
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
         scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full",
-        front_size: str = "full", inspect_size: str = "full") -> None:
+        front_size: str = "full", inspect_size: str = "full", sweep_factors=tuple(photogrammetry.SWEEPS)) -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
@@ -33,7 +34,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     if "front" in suites:
         sections["front"] = front_suite.front_report(front_suite.run_front_suite(front_size, out.parent / "benchmarks"))
     if "sweep" in suites:
-        sections["sweep"] = photogrammetry.run_sweep_suite(out.parent / "benchmarks")
+        sections |= photogrammetry.run_sweep_suite(out.parent / "benchmarks", sweep_factors)
     if "inspect" in suites:
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite(inspect_size))
     if "photos" in suites:

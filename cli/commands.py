@@ -383,6 +383,8 @@ def cmd_bench(args) -> int:
     if args.size and args.suite not in ("tradeoffs", "scaleout", "front", "photos", "site", "inspect"):
         raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, front, photos, site and inspect",
                         field="--size")
+    if args.factor and args.suite != "sweep":
+        raise UserError("--factor applies to --suite sweep", field="--factor")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -401,9 +403,19 @@ def cmd_bench(args) -> int:
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
-    suites.run(out, repeats=args.repeats, command=command, suites=chosen)
+    suites.run(out, repeats=args.repeats, command=command, suites=chosen, sweep_factors=_sweep_factors(args))
     print(f"wrote {out}")
     return 0
+
+
+def _sweep_factors(args) -> tuple[str, ...]:
+    from ..bench.photogrammetry import SWEEPS
+
+    for factor in args.factor or ():
+        if factor not in SWEEPS:
+            raise UserError(f"{factor!r} is not a factor of the sweep suite; allowed: {', '.join(SWEEPS)}",
+                            field="--factor")
+    return tuple(args.factor or SWEEPS)
 
 
 COMMANDS = {"generate": cmd_generate, "sample": cmd_sample, "dataset": cmd_dataset, "sweep": cmd_sweep,

@@ -360,6 +360,9 @@ def _bench_command(commands) -> None:
                             "3 m and 6 m slabs over 8 seeds; tradeoffs: speed "
                             "against accuracy over modes, presets, views and levels of detail; scaleout: samples "
                             "per hour, local against Dask, 1 and 2 workers, projected to more (these five not in all)")
+    bench.add_argument("--factor", action="append", metavar="F",
+                       help="with --suite sweep: rerun only this factor's section (repeatable; default: every "
+                            "factor; a wrong name lists them)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")

@@ -12,6 +12,7 @@ sample's ``usable`` judgement (truth/usability.py), not merely a reconstruction 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 from ..common.errors import UserError
 from ..formats.csv_table import write_rows
@@ -36,14 +37,17 @@ COLUMNS = ("factor", "value", "seed", "status", "reason", "usable", "usable_fail
 
 
 def run_sweep(out: Path, factor: str, values: list[str], seeds: int, first_seed: int, sample_args: list[str],
-              show_progress: bool = True, executor: ExecutorOptions | None = None) -> list[dict]:
+              show_progress: bool = True, executor: ExecutorOptions | None = None,
+              also: Callable[[str], list[str]] | None = None) -> list[dict]:
+    """One ``sample`` per value and seed; ``also(value)`` gives more arguments that follow the value (a
+    benchmark that keeps the mat's width while the spacing changes adds the bar counts)."""
     if factor not in FACTORS:
         raise UserError(f"{factor!r} is not a factor; allowed: {', '.join(FACTORS)}", field="--factor")
     if not 1 <= seeds <= 100:
         raise UserError(f"{seeds} is not allowed; allowed: 1 to 100 seeds", field="--seeds")
     arguments, _ = FACTORS[factor]
     runs = [(value, first_seed + k) for value in values for k in range(seeds)]
-    results = run_samples([([*sample_args, *arguments(value), "--seed", str(seed)],
+    results = run_samples([([*sample_args, *arguments(value), *(also(value) if also else []), "--seed", str(seed)],
                             out / "runs" / f"{factor}-{value}" / f"{seed:06d}") for value, seed in runs],
                           executor or ExecutorOptions(), f"sweep {factor}", show_progress)
     rows = [_row(factor, value, seed, metrics) for (value, seed), metrics in zip(runs, results)]
@@ -79,8 +83,9 @@ def _mean(rows: list[dict], key: str) -> float | None:
 
 def summary(values: list[str], rows: list[dict]) -> list[dict]:
     """Per value: runs, success rate (usable output), the mean accuracy, completeness and camera
-    error of the runs that reconstructed (usable or not, so a value that fails shows why), and the
-    reasons of the runs that are not usable."""
+    error of the runs that reconstructed (usable or not, so a value that fails shows why), the worst
+    seed (the lowest bar completeness; a run that made no cloud is worse than any), and the reasons
+    of the runs that are not usable."""
     out = []
     for value in values:
         mine = [r for r in rows if r["value"] == value]
@@ -94,8 +99,16 @@ def summary(values: list[str], rows: list[dict]) -> list[dict]:
                     "completeness": _mean(reconstructed, "completeness"),
                     "completeness_bars": _mean(reconstructed, "completeness_bars"),
                     "fattened_share": _mean(reconstructed, "fattened_share"),
-                    "camera_rmse_mm": _mean(reconstructed, "camera_rmse_mm"), "reasons": reasons})
+                    "camera_rmse_mm": _mean(reconstructed, "camera_rmse_mm"), "worst": _worst(mine),
+                    "reasons": reasons})
     return out
+
+
+def _worst(rows: list[dict]) -> dict | None:
+    """The run with the lowest bar completeness, one that made no cloud first."""
+    if not rows:
+        return None
+    return min(rows, key=lambda r: (r["status"] == "ok", r.get("completeness_bars") or 0.0))
 
 
 def chart(path: Path, factor: str, values: list[str], rows: list[dict]) -> None:

@@ -279,6 +279,23 @@ def test_the_sweep_table_prints_usable_and_reconstructed(depth_metrics):
     assert any(line.startswith("| 4 | 0% of 2 | 2 of 2 | 1.30 |") for line in lines)
 
 
+def test_the_sweep_table_names_the_worst_seed_and_a_run_without_a_cloud_is_worst(depth_metrics):
+    rows = sweep_rows(depth_metrics, {"4": 0.4}, {"4": True}, bars={"4": 0.8})
+    rows[1]["completeness_bars"] = 0.61
+    assert summary(["4"], rows)[0]["worst"]["seed"] == 1
+    assert "| seed 1: 61.0% |" in "\n".join(photogrammetry.sweep_table("views", summary(["4"], rows)))
+    failed = sweep_rows(depth_metrics, {"none": None}, {"none": False}, failed=("none",))
+    assert "| seed 0: no cloud |" in "\n".join(photogrammetry.sweep_table("ground", summary(["none"], failed + rows)))
+
+
+def test_the_spacing_rows_keep_the_mat_as_wide_whatever_the_spacing():
+    for spacing in ("0.05", "0.1", "0.15", "0.25"):
+        arguments = photogrammetry.bars_across(spacing)
+        count = int(arguments[1].split("=")[1])
+        assert arguments == ["--param", f"bars_x={count}", "--param", f"bars_y={count}"]
+        assert abs((count - 1) * float(spacing) - photogrammetry.SWEEP_MAT_M) <= float(spacing) / 2 + 1e-9
+
+
 # ------------------------------------------------------------------ inspect
 
 @pytest.fixture(scope="module")

@@ -78,3 +78,16 @@ def test_a_kept_section_from_before_stamping_says_it_has_no_stamp_once(tmp_path)
 def test_a_report_that_stamped_itself_is_not_stamped_twice():
     text = sections.stamped("\n## Speed against accuracy\n\n" + NEW.line() + "\n\nrows\n", OLD)
     assert NEW.line() in text and OLD.line() not in text
+
+
+def test_a_rerun_of_one_sweep_factor_keeps_the_other_factors_sections(tmp_path):
+    path = _report(tmp_path, sections.document({
+        "sweep": sections.stamped("\n## Stability\n", OLD),
+        "sweep-diameter": sections.stamped("\n### diameter\n\nold diameter table\n", OLD),
+        "sweep-spacing": sections.stamped("\n### spacing\n\nold spacing table\n", OLD)}))
+    rerun = sections.document(sections.kept_sections(path) | {
+        "sweep": sections.stamped("\n## Stability\n", NEW),
+        "sweep-spacing": sections.stamped("\n### spacing\n\nnew spacing table\n", NEW)})
+    assert "old diameter table" in rerun and "new spacing table" in rerun and "old spacing table" not in rerun
+    assert rerun.count("`1111111`") == 1 and rerun.count("`2222222+dirty`") == 2
+    assert rerun.index("section:sweep-diameter") < rerun.index("section:sweep-spacing")

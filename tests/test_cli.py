@@ -78,6 +78,9 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
     (["sample", "--layout", "slab", "--walk-step-mm", "far"], "--walk-step-mm: 'far' is not allowed"),
     (["sample", "--layout", "slab", "--views", "many"], "--views: 'many' is not a view count; allowed: 1 to 2000, or auto"),
     (["sample", "--layout", "slab", "--views", "0"], "--views: 0 is not allowed; allowed: 1 to 2000 views, or auto"),
+    (["bench", "--suite", "sweep", "--factor", "views"],
+     "--factor: 'views' is not a factor of the sweep suite; allowed: diameter, resolution, spacing, distance"),
+    (["bench", "--suite", "sfm", "--factor", "spacing"], "--factor: --factor applies to --suite sweep"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, field):
     if "--out" not in args and args[0] in ("generate", "sample") and "required" not in field:
