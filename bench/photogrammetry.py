@@ -35,7 +35,7 @@ SWEEP_MAT_M = 0.45  # the spacing rows keep the mat this wide: the bar count fol
 # Where the bars stop being reconstructed (issue 15): bar size, pixels, bar spacing and camera distance.
 # `sweep` also varies views, ground, preset and render samples; `bench --suite front` charts pixels,
 # samples and views against time.  The scene's own 640x480 is the diameter rows'.
-SWEEPS = {"diameter": "D10,D16,D32", "resolution": "320x240,480x360", "spacing": "0.05,0.1,0.15,0.25",
+SWEEPS = {"diameter": "D10,D16,D32", "resolution": "320x240,480x360", "spacing": "0.05,0.15,0.25",
           "distance": "0.4,0.7,1.0"}
 SWEEP_SEEDS = 2
 SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
