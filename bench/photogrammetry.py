@@ -36,7 +36,7 @@ SWEEP_MAT_M = 0.45  # the spacing rows keep the mat this wide: the bar count fol
 # `sweep` also varies views, ground, preset and render samples; `bench --suite front` charts pixels,
 # samples and views against time.  The scene's own 640x480 is the diameter rows'.
 SWEEPS = {"diameter": "D10,D16,D32", "resolution": "320x240,480x360", "spacing": "0.05,0.15,0.25",
-          "distance": "0.4,0.7,1.0"}
+          "distance": "0.4,1.0"}
 SWEEP_SEEDS = 2
 SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
@@ -231,7 +231,8 @@ def sweep_intro() -> str:
             f"`sweep --factor F {' '.join(SWEEP_SCENE)} --seeds {SWEEP_SEEDS} --seed {SWEEP_FIRST_SEED} --out benchmarks/`: "
             "a 4 x 4 mat at 150 mm, captured as `sample` captures a slab (lanes from above, the views that cover "
             f"it), one factor changed at a time; the spacing rows keep the mat {SWEEP_MAT_M:g} m wide, so the bar "
-            "count follows the spacing. Each factor's table below is its own section, stamped with the run that "
+            "count follows the spacing, and the spacing row at 0.15 m is the scene as drawn, at the lanes' own "
+            "0.7 m. Each factor's table below is its own section, stamped with the run that "
             "measured it (`bench --suite sweep --factor F` reruns one). A reconstruction fails when SfM registers under "
             f"{options.min_registered:.0%} of "
             f"the images, the aligned cameras are over {MAX_CAMERA_RMSE_MM:g} mm RMS from the truth, or fusion "
