@@ -404,7 +404,8 @@ def executor_options(args) -> ExecutorOptions:
 def _scene_arguments(parser) -> None:
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--layout", choices=layouts.LAYOUTS, help="layout rule (default: slab)")
-    source.add_argument("--spec", type=Path, help="build from this spec.json instead of a layout rule")
+    source.add_argument("--spec", type=Path, help="build from this spec.json instead of a layout rule; a sample's "
+                                                  "spec.json also gives its capture to the flags not given")
     parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
@@ -496,7 +497,28 @@ def _walk_step(text: str) -> float | str:
         raise UserError(f"{text!r} is not allowed; allowed: mm between frames, or loop", field="--walk-step-mm") from None
 
 
+def _recorded_capture(args) -> None:
+    """With --spec and no --quality: every capture flag not given takes what the spec's own capture
+    block recorded, so the spec.json a sample wrote makes that same sample again."""
+    if getattr(args, "spec", None) is None or args.quality is not None:
+        return
+    capture = spec_mod.load(args.spec).get("capture")
+    if not isinstance(capture, dict):
+        return
+    resolution, distance = capture.get("resolution"), capture.get("distance_m")
+    recorded = {"mode": capture.get("mode"), "views": capture.get("views"), "preset": capture.get("preset"),
+                "samples": capture.get("samples"),
+                "resolution": "x".join(str(int(v)) for v in resolution) if isinstance(resolution, list) else None,
+                "distance": "-".join(f"{float(v):g}" for v in distance) if isinstance(distance, list) else None}
+    for name, value in recorded.items():
+        if getattr(args, name, None) is None and value is not None:
+            setattr(args, name, str(value) if name == "views" else value)
+    if args.sampler == "auto" and capture.get("sampler") in SAMPLERS:
+        args.sampler = capture["sampler"]
+
+
 def sample_options(args) -> SampleOptions:
+    _recorded_capture(args)
     chosen = quality_presets.resolve(args.quality, {name: getattr(args, name) for name in quality_presets.DEFAULTS})
     for name, value in chosen.items():  # resolved once, so a dataset forwards the very same settings
         setattr(args, name, value)

@@ -212,3 +212,17 @@ def test_cycles_renders_on_a_gpu_when_one_is_there(empty_blend):
         assert device == "CPU" and bpy.context.scene.cycles.device == "CPU"
         pytest.skip("no GPU device for Cycles on this machine: the CPU path was checked, the GPU path cannot run")
     assert device != "CPU" and bpy.context.scene.cycles.device == "GPU"
+
+
+def test_a_samples_own_spec_makes_the_same_capture_again(depth_sample, tmp_path):
+    """`sample --spec` of a sample's spec.json: the capture flags not given take what it recorded."""
+    out = tmp_path / "again"
+    result = run_cli("sample", "--spec", str(depth_sample / "spec.json"), "--mode", "mesh", "--no-images",
+                     "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    first, again = (json.loads((folder / "spec.json").read_text())["capture"] for folder in (depth_sample, out))
+    recorded = ("sampler", "views", "distance_m", "resolution", "preset", "intrinsics")
+    assert {k: again[k] for k in recorded} == {k: first[k] for k in recorded} and again["mode"] == "mesh"
+    _, poses, _ = camera_files.read_cameras_json(depth_sample / "cameras.json")
+    _, poses_again, _ = camera_files.read_cameras_json(out / "cameras.json")
+    assert np.allclose(np.asarray(poses), np.asarray(poses_again))
