@@ -385,7 +385,8 @@ def fit_circle_lsq(points2d: np.ndarray, f_scale_m: float = _LSQ_F_SCALE_M,
         params = _geometric_fit(local_mm[used], params, f_scale_m * 1000.0)
         residual_mm = np.abs(np.linalg.norm(local_mm - params[:2], axis=1) - params[2])
         within = residual_mm <= _LSQ_INLIER_M * 1000.0
-        if np.count_nonzero(within) < 3:
+        # fewer than 3 inliers fit no circle; the same inliers again would only give the same circle
+        if np.count_nonzero(within) < 3 or np.array_equal(within, used):
             break
         used = within
     rms_mm = float(np.sqrt(np.mean(residual_mm[within] ** 2))) if within.any() else float("nan")
