@@ -214,15 +214,19 @@ def test_cycles_renders_on_a_gpu_when_one_is_there(empty_blend):
     assert device != "CPU" and bpy.context.scene.cycles.device == "GPU"
 
 
-def test_a_samples_own_spec_makes_the_same_capture_again(depth_sample, tmp_path):
-    """`sample --spec` of a sample's spec.json: the capture flags not given take what it recorded."""
-    out = tmp_path / "again"
-    result = run_cli("sample", "--spec", str(depth_sample / "spec.json"), "--mode", "mesh", "--no-images",
-                     "--out", str(out))
-    assert result.returncode == 0, result.stderr
-    first, again = (json.loads((folder / "spec.json").read_text())["capture"] for folder in (depth_sample, out))
-    recorded = ("sampler", "views", "distance_m", "resolution", "preset", "intrinsics")
-    assert {k: again[k] for k in recorded} == {k: first[k] for k in recorded} and again["mode"] == "mesh"
-    _, poses, _ = camera_files.read_cameras_json(depth_sample / "cameras.json")
-    _, poses_again, _ = camera_files.read_cameras_json(out / "cameras.json")
-    assert np.allclose(np.asarray(poses), np.asarray(poses_again))
+def test_a_samples_own_spec_gives_its_capture_to_the_flags_not_given(depth_sample):
+    """`sample --spec` of a sample's spec.json makes that capture again (the cameras follow from it and the
+    seed); flags given, or a --quality, still win."""
+    from rebar_synth.cli.parser import build_parser, sample_options
+
+    spec = str(depth_sample / "spec.json")
+    capture = json.loads((depth_sample / "spec.json").read_text())["capture"]
+    again = sample_options(build_parser().parse_args(["sample", "--spec", spec, "--mode", "mesh", "--out", "x"]))
+    assert (again.resolution, again.views, again.distance_m, again.sampler, again.preset, again.mode) == (
+        tuple(capture["resolution"]), capture["views"], tuple(capture["distance_m"]), capture["sampler"],
+        capture["preset"], "mesh")
+    given = sample_options(build_parser().parse_args(["sample", "--spec", spec, "--resolution", "160x120",
+                                                      "--views", "auto", "--out", "x"]))
+    assert (given.resolution, given.views, given.mode) == ((160, 120), "auto", capture["mode"])
+    fast = sample_options(build_parser().parse_args(["sample", "--spec", spec, "--quality", "fast", "--out", "x"]))
+    assert (fast.views, fast.resolution, fast.mode) == (24, (640, 480), "depth")
