@@ -105,11 +105,12 @@ def photos_report(result: dict) -> str:
     rows = result["rows"]
     lines = ["", f"## From photographs to a report: reconstruct, then inspect, no truth used (photos, size "
                  f"{result['size']}: walk, {result['views']} views, {result['resolution']} JPEG)", "",
-             "| layout | seed | registered | scale error | camera error (median / max) | spacing ME / MAE / MRE "
-             "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| layout | seed | registered | scale error | camera error (median / max) | frame off: tilt / turn / origin "
+             "| camera error in the best fit (median / max) | spacing ME / MAE / MRE "
+             "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         if "failed" in row and "report" not in row:
-            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | |")
+            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | |")
             continue
         group = [row]
         sp = spacing_errors(group)
@@ -117,6 +118,7 @@ def photos_report(result: dict) -> str:
         small, n_small = diameter_accuracy(group, *SMALL_MM)
         lines.append(f"| {row['layout']} | {row['seed']} | {row['registered']} of {row['images']} | "
                      f"{row['scale_error_pct']:+.2f} % | {row['camera_median_mm']:.1f} / {row['camera_max_mm']:.1f} mm | "
+                     f"{_frame_cell(row)} | "
                      + (f"{sp['me']:.2f} / {sp['mae']:.2f} mm / {sp['mre']:.2f} %" if sp["n"] else "-")
                      + f" | {sp['n']} of {sp['designed']} | "
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
@@ -124,6 +126,14 @@ def photos_report(result: dict) -> str:
                      + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s |")
     lines += ["", *_findings(rows)]
     return "\n".join(lines) + "\n"
+
+
+def _frame_cell(row: dict) -> str:
+    """The frame's error and the cameras' error once it is fitted away: which of the two the camera error is."""
+    if "frame_tilt_deg" not in row:  # measured before scan_errors split them
+        return "- | -"
+    return (f"{row['frame_tilt_deg']:.2f}° / {row['frame_turn_deg']:.2f}° / {row['frame_origin_mm']:.1f} mm | "
+            f"{row['camera_fitted_median_mm']:.1f} / {row['camera_fitted_max_mm']:.1f} mm")
 
 
 def _findings(rows: list[dict]) -> list[str]:

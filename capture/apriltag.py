@@ -136,6 +136,13 @@ def site_frame(tag_rotation: np.ndarray, up) -> np.ndarray:
     up = np.asarray(up, dtype=float) / np.linalg.norm(up)
     if rotation[:, 2] @ up >= math.cos(math.radians(FLAT_TAG_DEG)):
         return rotation
+    return level_axes(rotation, up)
+
+
+def level_axes(tag_rotation: np.ndarray, up) -> np.ndarray:
+    """3x3 rotation whose columns are z = ``up``, x the tag's image-right laid level and y = z x x."""
+    rotation = np.asarray(tag_rotation, dtype=float)
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
     right = rotation[:, 0] - (rotation[:, 0] @ up) * up
     if np.linalg.norm(right) < 1e-9:  # image-right is vertical: x lies level, across the image-up edge
         right = np.cross(rotation[:, 1], up)

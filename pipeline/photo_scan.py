@@ -2,7 +2,7 @@
 
 Nothing of a synthetic sample is read here: the cameras come from EXIF (or ``--camera``) and are
 refined by SfM, the scale from AprilTags of known size (or a known distance between two sparse
-points), up from the tag's normal (or the dominant ground plane), the origin at the tag.
+points), up from the dominant ground plane of the sparse points, the origin at the tag.
 
 Stages: photographs (EXIF, sharpness) -> SfM (recon/sfm.py) -> scale and frame -> dense stereo
 and fusion (recon/dense.py) -> files.  A reconstruction that cannot be made is a result:
@@ -301,9 +301,13 @@ def _tag_frame(rec, images: Path, sizes_mm: dict, details: dict) -> np.ndarray:
 
 
 def _levelled(matrix: np.ndarray, rec, details: dict) -> np.ndarray:
-    """The tag's frame, or where the tag stands (taped to a column, more than FLAT_TAG_DEG off the
-    dominant ground plane of the sparse points), that frame turned level: z up from the ground plane,
-    x the tag's image-right laid level (capture/apriltag.site_frame)."""
+    """The tag's frame turned level on the dominant ground plane of the sparse points: z up from that
+    plane, x the tag's image-right laid level, the origin still at the tag (capture/apriltag.level_axes).
+
+    A tag lying on the ground (within FLAT_TAG_DEG of the plane) gives up from four corners a few pixels
+    apart; the plane is fitted to thousands of points, so its normal is the steadier up.  A standing tag
+    (taped to a column) gives no up at all.  Without sparse points the tag's own frame stays.
+    """
     if rec.num_points3D() < 3:
         details["up"] = {"source": "apriltag normal"}
         return matrix
@@ -311,12 +315,10 @@ def _levelled(matrix: np.ndarray, rec, details: dict) -> np.ndarray:
     centres = np.array([c[:3, 3] for c in align.camera_poses(rec).values()]) @ matrix[:, :3].T + matrix[:, 3]
     normal, _, share = _ground_plane(xyz, centres)
     tilt = float(np.degrees(np.arccos(np.clip(normal[2], -1.0, 1.0))))
-    if tilt <= apriltag.FLAT_TAG_DEG:
-        details["up"] = {"source": "apriltag normal", "ground_plane_tilt_deg": round(tilt, 3)}
-        return matrix
-    details["up"] = {"source": "dominant ground plane (the tag stands)", "tag_tilt_deg": round(tilt, 3),
+    lies = "lies on it" if tilt <= apriltag.FLAT_TAG_DEG else "stands"
+    details["up"] = {"source": f"dominant ground plane (the tag {lies})", "tag_tilt_deg": round(tilt, 3),
                      "inlier_share": round(share, 4)}
-    return apriltag.site_frame(np.eye(3), normal).T @ matrix
+    return apriltag.level_axes(np.eye(3), normal).T @ matrix
 
 
 def _tag_observations(rec, images: Path) -> tuple[dict, float]:
@@ -447,10 +449,13 @@ def _ground_plane(xyz: np.ndarray, centres: np.ndarray, trials: int = 500) -> tu
         if count > best_count:
             best, best_count = (normal, a), count
     normal, point = best
-    if (centres.mean(0) - point) @ normal < 0:
-        normal = -normal
     inliers = xyz[np.abs((xyz - point) @ normal) < PLANE_INLIER_M]
     origin = inliers.mean(0)
+    # refit to every inlier: the best three points alone tilt the plane by up to the inlier band over their span
+    refit = np.linalg.svd(inliers - origin, full_matrices=False)[2][2]
+    normal = refit if refit @ normal > 0 else -refit
+    if (centres.mean(0) - origin) @ normal < 0:
+        normal = -normal
     return normal, origin, best_count / len(xyz)
 
 

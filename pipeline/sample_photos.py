@@ -57,8 +57,24 @@ def scan_errors(truth: Path, scan: Path) -> dict:
     mine, expected = np.array([centres[n] for n in names]), np.array([true[n] for n in names])
     similarity = pycolmap.estimate_sim3d(mine, expected)
     errors = np.linalg.norm(mine - expected, axis=1) * 1000
+    rotation = similarity.rotation.matrix()
+    fitted = mine @ (similarity.scale * rotation).T + similarity.translation
+    residuals = np.linalg.norm(fitted - expected, axis=1) * 1000
     return {"scale_error_pct": round(100 * (similarity.scale - 1), 4), "camera_median_mm": round(float(np.median(errors)), 3),
-            "camera_max_mm": round(float(errors.max()), 3), "cameras": len(names)}
+            "camera_max_mm": round(float(errors.max()), 3), "cameras": len(names),
+            **frame_errors(rotation, similarity.translation),
+            "camera_fitted_median_mm": round(float(np.median(residuals)), 3),
+            "camera_fitted_max_mm": round(float(residuals.max()), 3)}
+
+
+def frame_errors(rotation: np.ndarray, translation: np.ndarray) -> dict:
+    """How far the scan's frame is off the true one, from the similarity that takes the scan onto the truth:
+    its tilt (the angle between the two up axes), its turn about up, and where the scan's origin lands."""
+    rotation = np.asarray(rotation, float)
+    tilt = np.degrees(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
+    turn = np.degrees(np.arctan2(rotation[1, 0] - rotation[0, 1], rotation[0, 0] + rotation[1, 1]))
+    return {"frame_tilt_deg": round(float(tilt), 4), "frame_turn_deg": round(float(turn), 4),
+            "frame_origin_mm": round(float(np.linalg.norm(translation)) * 1000, 3)}
 
 
 def apriltag_frame(tag: dict) -> np.ndarray:

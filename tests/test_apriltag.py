@@ -296,3 +296,10 @@ def test_a_standing_tag_on_its_side_still_gives_a_level_frame():
     site = apriltag.site_frame(tag, (0, 0, 1))
     assert np.allclose(site.T @ site, np.eye(3)) and np.allclose(site[:, 2], [0, 0, 1])
     assert abs(site[:, 0] @ tag[:, 1]) < 1e-9  # level, across the tag's up edge
+
+
+def test_a_tag_lying_a_little_off_the_ground_is_levelled_onto_the_ground_keeping_its_right_edge():
+    tag = apriltag.tag_frame(math.radians(25.0), (0.02, -0.01, 1))  # a degree or so off the ground's normal
+    level = apriltag.level_axes(tag, (0, 0, 1))
+    assert np.allclose(level.T @ level, np.eye(3)) and np.allclose(level[:, 2], [0, 0, 1])
+    assert math.degrees(math.atan2(level[1, 0], level[0, 0])) == pytest.approx(25.0, abs=0.05)

@@ -28,7 +28,7 @@ from rebar_synth.formats import exif
 from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
 from rebar_synth.pipeline.capture_plan import APRILTAG_GAP_M, APRILTAG_LIFT_M
-from rebar_synth.pipeline.sample_photos import photo_name, scan_errors, write_photos
+from rebar_synth.pipeline.sample_photos import frame_errors, photo_name, scan_errors, write_photos
 
 SLAB = ["bars_x=4", "bars_y=4", "chairs=false", "spacing_x_m=0.12", "spacing_y_m=0.12"]
 CAPTURE = ["--mode", "depth", "--images", "--views", "12", "--sampler", "walk", "--distance", "0.5-0.6", "--resolution",
@@ -269,3 +269,12 @@ def test_a_scale_points_file_that_is_not_two_clicked_points_names_its_flag(tmp_p
                          str(path))
         assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
         assert result.stderr.startswith("error: --scale-points: ") and message in result.stderr, result.stderr
+
+
+def test_the_frame_error_splits_into_tilt_turn_and_origin():
+    tilt, turn = np.radians(0.7), np.radians(-2.0)
+    about_x = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    about_z = np.array([[np.cos(turn), -np.sin(turn), 0], [np.sin(turn), np.cos(turn), 0], [0, 0, 1]])
+    errors = frame_errors(about_z @ about_x, np.array([0.003, -0.004, 0.0]))
+    assert errors == {"frame_tilt_deg": pytest.approx(0.7, abs=1e-3), "frame_turn_deg": pytest.approx(-2.0, abs=0.01),
+                      "frame_origin_mm": pytest.approx(5.0)}
