@@ -68,8 +68,10 @@ def scan_errors(truth: Path, scan: Path) -> dict:
 
 
 def frame_errors(rotation: np.ndarray, translation: np.ndarray) -> dict:
-    """How far the scan's frame is off the true one, from the similarity that takes the scan onto the truth:
-    its tilt (the angle between the two up axes), its turn about up, and where the scan's origin lands."""
+    """How far the scan's frame is off the true one, from the similarity that takes the scan's cameras onto the
+    true ones: its tilt (the angle between the two up axes), its turn about up, and where the scan's origin
+    lands.  Cameras strung along one line leave the turn about that line to their own errors (the tests'
+    short walk): there the scan's ground plane says more about its tilt than this does."""
     rotation = np.asarray(rotation, float)
     tilt = np.degrees(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))
     turn = np.degrees(np.arctan2(rotation[1, 0] - rotation[0, 1], rotation[0, 0] + rotation[1, 1]))
