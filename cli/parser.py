@@ -505,16 +505,28 @@ def _recorded_capture(args) -> None:
     capture = spec_mod.load(args.spec).get("capture")
     if not isinstance(capture, dict):
         return
-    resolution, distance = capture.get("resolution"), capture.get("distance_m")
+    resolution, distance = _pair(capture.get("resolution")), _pair(capture.get("distance_m"))
     recorded = {"mode": capture.get("mode"), "views": capture.get("views"), "preset": capture.get("preset"),
                 "samples": capture.get("samples"),
-                "resolution": "x".join(str(int(v)) for v in resolution) if isinstance(resolution, list) else None,
-                "distance": "-".join(f"{float(v):g}" for v in distance) if isinstance(distance, list) else None}
+                "resolution": "x".join(str(int(v)) for v in resolution) if resolution else None,
+                "distance": "-".join(f"{v:g}" for v in distance) if distance else None}
+    for name, allowed in (("mode", MODES), ("preset", RENDER_PRESETS)):
+        if getattr(args, name) is None and recorded[name] is not None and recorded[name] not in allowed:
+            raise UserError(f"{recorded[name]!r} is not allowed; allowed: {', '.join(allowed)}", field=f"capture.{name}")
     for name, value in recorded.items():
         if getattr(args, name, None) is None and value is not None:
             setattr(args, name, str(value) if name == "views" else value)
     if args.sampler == "auto" and capture.get("sampler") in SAMPLERS:
         args.sampler = capture["sampler"]
+
+
+def _pair(value) -> tuple[float, float] | None:
+    """Two numbers of a spec's capture block, or None: a hand-written block may hold anything, and the flags
+    then keep their own defaults."""
+    if isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                           for v in value):
+        return float(value[0]), float(value[1])
+    return None
 
 
 def sample_options(args) -> SampleOptions:

@@ -230,3 +230,19 @@ def test_a_samples_own_spec_gives_its_capture_to_the_flags_not_given(depth_sampl
     assert (given.resolution, given.views, given.mode) == ((160, 120), "auto", capture["mode"])
     fast = sample_options(build_parser().parse_args(["sample", "--spec", spec, "--quality", "fast", "--out", "x"]))
     assert (fast.views, fast.resolution, fast.mode) == (24, (640, 480), "depth")
+
+
+def test_a_spec_whose_recorded_capture_is_wrong_names_its_field_unless_a_flag_replaces_it(depth_sample, tmp_path):
+    from rebar_synth.cli.parser import build_parser, sample_options
+    from rebar_synth.common.errors import UserError
+
+    document = json.loads((depth_sample / "spec.json").read_text())
+    document["capture"]["mode"] = "bogus"
+    document["capture"]["resolution"] = ["wide", 240]
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(document))
+    with pytest.raises(UserError, match="'bogus' is not allowed; allowed: mesh, depth, sfm-mvs") as raised:
+        sample_options(build_parser().parse_args(["sample", "--spec", str(spec), "--out", "x"]))
+    assert raised.value.field == "capture.mode"
+    given = sample_options(build_parser().parse_args(["sample", "--spec", str(spec), "--mode", "mesh", "--out", "x"]))
+    assert (given.mode, given.resolution) == ("mesh", (640, 480))  # an unreadable resolution keeps the default
