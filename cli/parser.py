@@ -515,7 +515,7 @@ def _recorded_capture(args) -> None:
             raise UserError(f"{recorded[name]!r} is not allowed; allowed: {', '.join(allowed)}", field=f"capture.{name}")
     for name, value in recorded.items():
         if getattr(args, name, None) is None and value is not None:
-            setattr(args, name, str(value) if name == "views" else value)
+            setattr(args, name, value)
     if args.sampler == "auto" and capture.get("sampler") in SAMPLERS:
         args.sampler = capture["sampler"]
 

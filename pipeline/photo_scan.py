@@ -452,8 +452,7 @@ def _ground_plane(xyz: np.ndarray, centres: np.ndarray, trials: int = 500) -> tu
     inliers = xyz[np.abs((xyz - point) @ normal) < PLANE_INLIER_M]
     origin = inliers.mean(0)
     # refit to every inlier: the best three points alone tilt the plane by up to the inlier band over their span
-    refit = np.linalg.svd(inliers - origin, full_matrices=False)[2][2]
-    normal = refit if refit @ normal > 0 else -refit
+    normal = np.linalg.svd(inliers - origin, full_matrices=False)[2][2]
     if (centres.mean(0) - origin) @ normal < 0:
         normal = -normal
     return normal, origin, best_count / len(xyz)
