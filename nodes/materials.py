@@ -15,7 +15,7 @@ import bpy
 from .builder import Tree
 
 STEEL = "RebarSynth Steel v3"
-GROUNDS = {"concrete": "RebarSynth Ground Concrete v3", "plywood": "RebarSynth Ground Plywood v3",
+GROUNDS = {"concrete": "RebarSynth Ground Concrete v3", "plywood": "RebarSynth Ground Plywood v4",
            "soil": "RebarSynth Ground Soil v3"}
 # Texture detail (octaves) and bump cost render time on the CPU: every octave is another noise
 # evaluation per shading point and Bump evaluates its height three times.  These levels keep
@@ -106,8 +106,10 @@ def ground_material(kind: str):
     if kind == "plywood":
         grain = t.node("ShaderNodeTexWave", {"Vector": coords, "Scale": 0.02, "Distortion": 6.0, "Detail": 4.0},
                        wave_type="BANDS")
-        value = t.math("ADD", t.math("MULTIPLY", value, 0.5), t.math("MULTIPLY", grain.outputs["Fac"], 0.5))
-        dark, light = (0.25, 0.14, 0.06), (0.62, 0.45, 0.26)
+        # the grain shades the fine texture instead of being averaged with it: averaged, it halved the
+        # texture's contrast, and a slab on plywood gave SfM a sixth of the features it found on soil
+        value = t.math("MULTIPLY", value, t.math("ADD", 0.35, t.math("MULTIPLY", grain.outputs["Fac"], 0.65)))
+        dark, light = (0.10, 0.055, 0.02), (0.66, 0.48, 0.28)
     elif kind == "soil":
         dark, light = (0.05, 0.04, 0.03), (0.38, 0.30, 0.22)
     else:

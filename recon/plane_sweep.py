@@ -237,9 +237,12 @@ def view_depth(ref: int, images: list[np.ndarray], K: np.ndarray | list[np.ndarr
         result = _refine(result, matcher, options.refine_step_px)
     if options.fine_rounds:
         result = _fine_rounds(result, matcher.aggregated_over(options.fine_radius, options.guide_eps), options)
-    valid = (result.rho > 0) & (result.score >= options.min_score) & (result.curvature >= options.min_curvature)
+    seen = matcher.seen_by(result.rho, options.norm_window // 2 + options.match_window // 2)
+    # a neighbour that does not see the point scores 0 among the best: the mean is over those that do
+    score = result.score * (matcher.keep / np.clip(seen, 1, matcher.keep))
+    valid = (result.rho > 0) & (score >= options.min_score) & (result.curvature >= options.min_curvature)
     valid &= matcher.texture >= options.min_texture
-    valid &= matcher.seen_by(result.rho, options.norm_window // 2 + options.match_window // 2) >= matcher.keep
+    valid &= seen >= min(matcher.keep, options.min_seen)
     border = options.guide_radius  # the aggregation window is mirrored there, and it showed in the errors
     if border > 0:
         valid[:border], valid[-border:], valid[:, :border], valid[:, -border:] = False, False, False, False

@@ -58,6 +58,7 @@ class StereoOptions:
     # validity
     min_texture: float = 1.0  # gray levels of local contrast in the (blurred) reference
     min_score: float = 0.1
+    min_seen: int = 2  # neighbours that must see a pixel's point (at most the best share kept)
     min_curvature: float = 0.002  # of the score between planes: flat maxima are ambiguous
     max_incidence_deg: float = 85.0  # between the ray and the fitted normal (see drop_grazing)
     normal_window: int = 9  # px, plane fit for normals (7: 1.6 deg median error on a plane, 9: 1.3)

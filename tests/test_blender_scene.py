@@ -126,7 +126,7 @@ def test_appearance_and_light_come_from_the_spec(empty_blend):
     obj = result.bar_objects[1]
     assert obj.evaluated_get(depsgraph).data.materials[0].name == "RebarSynth Steel v3"
     assert list(obj["rebar_base_color"]) == pytest.approx(spec["bars"][0]["appearance"]["base_color"])
-    assert result.ground.data.materials[0].name == "RebarSynth Ground Plywood v3"
+    assert result.ground.data.materials[0].name == "RebarSynth Ground Plywood v4"
     world = bpy.context.scene.world
     environment = next(n for n in world.node_tree.nodes if n.bl_idname == "ShaderNodeTexEnvironment")
     assert tuple(environment.image.size) == (512, 256)
@@ -145,3 +145,40 @@ def test_a_missing_hdri_is_a_user_error(empty_blend, tmp_path):
     spec["lighting"]["file"] = str(tmp_path / "missing.hdr")
     with pytest.raises(UserError, match=r"^lighting\.file: no such HDRI"):
         build.build(spec, assets_dir=ASSETS)
+
+
+def _sift_features_on_the_ground(bpy, kind: str) -> int:
+    """SIFT keypoints (OpenCV's defaults) in one draft render of a small slab on ``kind``, straight
+    down from 0.7 m at 320 x 240 (about 2.5 mm a pixel), the ground's grain scaled to the capture as
+    `sample` scales it."""
+    import tempfile
+
+    import cv2
+
+    from rebar_synth.capture import render_presets
+    from rebar_synth.capture.cameras import CaptureSettings, Intrinsics
+    from rebar_synth.pipeline.capture_plan import _ground_texture_for_capture
+    from rebar_synth.scene import render
+
+    spec = layouts.make_spec("slab", 3, SMALL["slab"], ground_type=kind, lighting_type="hdri")
+    lens = Intrinsics(320, 240, 300.0, 300.0, 160.0, 120.0)
+    _ground_texture_for_capture(spec, CaptureSettings(distance_m=(0.7, 0.7)), lens)
+    _build(bpy, spec)
+    scene = bpy.context.scene
+    render.configure(scene, lens, render_presets.preset("draft"), 0)
+    down = np.eye(4)
+    down[:3, :3] = np.diag([1.0, -1.0, -1.0])  # OpenCV axes: x along the world's, looking down
+    down[:3, 3] = [0.3, -0.3, 0.7]  # beside the bars, over the ground
+    cameras = render.place_cameras(scene, lens, [down])
+    with tempfile.TemporaryDirectory() as folder:
+        (path,) = render._render_each(scene, cameras, Path(folder), ".png", None)
+        return len(cv2.SIFT_create().detect(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), None))
+
+
+def test_every_ground_gives_sfm_features_to_find(empty_blend):
+    """The ground is what SfM registers a rebar mat against (its repeated crossings match anywhere).
+    Plywood's grain once averaged its fine texture away: a slab default on it (seed 7) gave SfM 400-900
+    features a view against about 3,000 on soil and failed to register."""
+    counts = {kind: _sift_features_on_the_ground(empty_blend, kind) for kind in ("soil", "concrete", "plywood")}
+    # measured: soil 1,650, concrete 1,854, plywood 1,516 (82 with the grain averaged in)
+    assert min(counts.values()) >= 0.6 * max(counts.values()), counts

@@ -485,3 +485,25 @@ def test_both_plane_families_on_a_cylinder_lying_on_the_ground(width, height):
               f"valid {np.mean(depth > 0):.1%}, within 1 % {np.mean(error < 0.01):.2%}")
         assert np.mean(depth > 0) > 0.85  # measured 91.1-92.2 %
         assert np.mean(error < 0.01) > 0.985  # measured 98.9-99.6 % (flanks kept: see the cylinder test)
+
+
+@pytest.mark.parametrize("count, keep", [(6, 3), (8, 4), (4, 2), (5, 1), (3, 3), (7, 2)])
+def test_the_merged_score_is_the_mean_of_the_best_neighbours(count, keep):
+    from rebar_synth.recon.stereo_matching import _mean_of_best
+
+    scores = list(np.random.default_rng(count).normal(size=(count, 9, 7)).astype(np.float32))
+    expected = np.sort(np.stack(scores), axis=0)[-keep:].mean(0)
+    assert np.allclose(_mean_of_best(scores, keep), expected, atol=1e-6)
+
+
+def test_a_point_seen_by_fewer_neighbours_than_are_kept_keeps_its_depth(ground):
+    """All four neighbours kept: the reference's edges, which only some of them see, stay valid, judged by
+    the mean of the neighbours that see them (a neighbour that does not scores 0)."""
+    region = ground.surface[0] == 0
+    depth, _ = ground.view_depth(dc.StereoOptions(keep_best=1.0))
+    share, error = report("plane, all four neighbours kept", depth, ground.depths[0], region)
+    only_where_all_see, _ = ground.view_depth(dc.StereoOptions(keep_best=1.0, min_seen=4))
+    # measured: valid 91.7 % (the best two of four: 91.7 %); 70.1 % where all four must see a point
+    assert share >= 0.88
+    assert (only_where_all_see[region] > 0).mean() < share - 0.15
+    assert np.mean(error < 0.01) >= 0.997
