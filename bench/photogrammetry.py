@@ -32,11 +32,12 @@ SFM_CONFIGS = [("gt-align", []), ("known", ["--pose-source", "known"])]
 SWEEP_SCENE = ["--mode", "sfm-mvs", "--layout", "slab", "--param", "bars_x=4", "--param", "bars_y=4",
                "--param", "spacing_x_m=0.15", "--param", "spacing_y_m=0.15", "--resolution", "640x480"]
 SWEEP_MAT_M = 0.45  # the spacing rows keep the mat this wide: the bar count follows the spacing, the capture does not
-# Where the bars stop being reconstructed (issue 15): bar size, pixels, bar spacing and camera distance.
-# `sweep` also varies views, ground, preset and render samples; `bench --suite front` charts pixels,
-# samples and views against time.  The scene's own 640x480 is the diameter rows'.
+# Where the bars stop being reconstructed (issue 15): bar size, pixels, bar spacing, camera distance, and
+# the ground SfM registers against (the mat's crossings repeat).  `sweep` also varies views, preset and
+# render samples; `bench --suite front` charts pixels, samples and views against time.  The scene's own
+# 640x480 is the diameter rows'.
 SWEEPS = {"diameter": "D10,D16,D32", "resolution": "320x240,480x360", "spacing": "0.05,0.15,0.25",
-          "distance": "0.4,1.0"}
+          "distance": "0.4,1.0", "ground": "none,soil,concrete,plywood"}
 SWEEP_SEEDS = 2
 SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
