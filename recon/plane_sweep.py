@@ -23,7 +23,10 @@ Known limits: ground pixels next to a bar, whose window holds the bar's edge,
 take the bar's depth (fattening in the air); the views agree on those points,
 so neither the geometric filter nor the fusion removes them.  And shiny bars
 come out up to 1-2 mm inside their steel: the mirror image of what they
-reflect lies behind their surface.
+reflect lies behind their surface.  Per-pixel slanted planes scored by a
+bilateral-weighted NCC (PatchMatch, as COLMAP and ACMM) were tried over the
+non-plane band after the fine rounds: they left the ground beside the bars as
+it was and pushed bar pixels further into the steel, on matte bars too.
 """
 
 from __future__ import annotations
