@@ -57,12 +57,10 @@ def scan_errors(truth: Path, scan: Path) -> dict:
     mine, expected = np.array([centres[n] for n in names]), np.array([true[n] for n in names])
     similarity = pycolmap.estimate_sim3d(mine, expected)
     errors = np.linalg.norm(mine - expected, axis=1) * 1000
-    rotation = similarity.rotation.matrix()
-    fitted = mine @ (similarity.scale * rotation).T + similarity.translation
-    residuals = np.linalg.norm(fitted - expected, axis=1) * 1000
+    residuals = np.linalg.norm(similarity * mine - expected, axis=1) * 1000
     return {"scale_error_pct": round(100 * (similarity.scale - 1), 4), "camera_median_mm": round(float(np.median(errors)), 3),
             "camera_max_mm": round(float(errors.max()), 3), "cameras": len(names),
-            **frame_errors(rotation, similarity.translation),
+            **frame_errors(similarity.rotation.matrix(), similarity.translation),
             "camera_fitted_median_mm": round(float(np.median(residuals)), 3),
             "camera_fitted_max_mm": round(float(residuals.max()), 3)}
 
