@@ -72,6 +72,10 @@ _RUNAWAY_RADIUS_SHARE = 0.5  # |r_lsq - r_hough| above this share of r_hough
 _RUNAWAY_CENTRE_SHARE = 0.75  # |c_lsq - c_hough| above this share of r_hough
 _AXIS_MIN_REACH_M = 1.0e-3  # slice centres within this of the axis always count as on it
 _AXIS_MAX_TURN_DEG = 10.0  # a refitted axis turned further than this from the points' own is not believed
+# A slice's circles are fitted to at most this many of its points, drawn evenly at random: a dense
+# cloud's slices hold thousands, which pin a circle no better than the noise allows and cost in
+# proportion (the vote and the fits scale with the points).
+MAX_SECTION_POINTS = 1024
 MAX_SLICES = 30  # a long bar is sliced into at most this many sections: enough for the vote and the axis
 
 
@@ -444,14 +448,23 @@ def _inspect_slices(points, origin, direction, u, v, candidates, slice_length_m)
     results = []
     for station, section in _stationed_sections(points, origin, direction, u, v,
                                                 slice_length_m, MIN_SLICE_POINTS):
-        hough = classify_hough(section, candidates)
+        fitted = _thinned(section)
+        hough = classify_hough(fitted, candidates)
         # The Hough circle ignores outliers, so starting there keeps LSQ in the bar's basin.
-        lsq = fit_circle_lsq(section, initial=(hough.centre, hough.diameter_mm / 2000.0))
+        lsq = fit_circle_lsq(fitted, initial=(hough.centre, hough.diameter_mm / 2000.0))
         runaway = _ran_away(lsq, hough)
         centre = hough.centre if runaway else lsq.centre
         centre_3d = origin + station * direction + centre[0] * u + centre[1] * v
         results.append(SliceResult(station, len(section), hough, lsq, centre_3d, runaway))
     return results
+
+
+def _thinned(section: np.ndarray) -> np.ndarray:
+    """At most MAX_SECTION_POINTS of the section, the same ones for the same section."""
+    if len(section) <= MAX_SECTION_POINTS:
+        return section
+    keep = np.random.default_rng(len(section)).choice(len(section), MAX_SECTION_POINTS, replace=False)
+    return section[np.sort(keep)]
 
 
 def _ran_away(lsq: CircleFit, hough: HoughResult) -> bool:

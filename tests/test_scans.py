@@ -88,19 +88,15 @@ def _as_xyz_mm(data, path):
     return ["--units", "mm"]
 
 
-def _as_ascii_ply(data, path):
-    _renamed_ply(path, data, text=True)
-    return []
-
-
 def _as_big_endian_ply(data, path):
     _renamed_ply(path, data, text=False)
     return []
 
 
-@pytest.mark.parametrize("write, suffix", [(_as_las, ".las"), (_as_xyz_mm, ".xyz"), (_as_ascii_ply, ".ply"),
-                                           (_as_big_endian_ply, ".ply")],
-                         ids=["las", "xyz-in-mm", "ascii-ply-renamed", "big-endian-ply-renamed"])
+# A text PLY reads through the same parse at any size (test_a_ply_from_another_tool_reads_its_values_exactly);
+# plyfile takes most of a minute to write this whole cloud as text, so it is not inspected whole here.
+@pytest.mark.parametrize("write, suffix", [(_as_las, ".las"), (_as_xyz_mm, ".xyz"), (_as_big_endian_ply, ".ply")],
+                         ids=["las", "xyz-in-mm", "big-endian-ply-renamed"])
 def test_inspect_reports_the_same_spacings_whatever_the_file(tmp_path, sample, cloud, reference, write, suffix):
     scan = tmp_path / f"scan{suffix}"
     options = write(cloud, scan)
