@@ -19,8 +19,9 @@ demo: $(STAMP)
 	$(PY) -m rebar_synth sample --layout slab --seed 0 --mode sfm-mvs --resolution 480x360 --apriltag-mm 80 --out out/demo
 
 # Each test file runs whole in one of two workers: its module fixtures (a rendered sample) are made once.
+# The slowest files start first (tests/conftest.py), so that both workers finish together.
 test: $(STAMP)
-	$(PY) -m pytest -n 2 --dist loadfile
+	$(PY) -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 bench: $(STAMP)
 	$(PY) -m rebar_synth bench

@@ -11,6 +11,10 @@ the spec is the design and every measured value has a known true one.
 Sizes: ``full`` is the issue's benchmark (slab default and a column, 60 views at 1920x1440, three
 seeds); ``quick`` the same at 960x720 and one seed; ``tiny`` one small slab at 320x240, to check
 that the suite runs.
+
+A full scene takes longer on 2 cores than most sittings allow, so each scene's row is kept in
+``benchmarks/photos/SIZE/`` with the commit and date that measured it, and a rerun measures only
+the scenes missing there (delete a row to measure it again).  The table names each row's commit.
 """
 
 from __future__ import annotations
@@ -27,12 +31,14 @@ from tqdm import tqdm
 
 from ..common.errors import Unusable
 from ..formats import scans
+from ..formats.staged import write_text
 from ..inspection.design_check import inspect
 from ..model import spec as spec_mod
 from ..pipeline.photo_scan import PhotoScanOptions, reconstruct_photos
 from ..pipeline.runner import run_sample
 from ..pipeline.sample_photos import scan_errors, write_photos
 from .inspection import LARGE_MM, SMALL_MM, diameter_accuracy, spacing_errors
+from .sections import Stamp, stamp_now
 
 TRUTH_FILES = ("cameras.json", "spec.json", "gt_points.ply", "colmap", "points.ply", "metrics.json", "coco.json",
                "masks")
@@ -61,14 +67,30 @@ SIZES = {
 }
 
 
-def run_photos_suite(size_name: str = "full") -> dict:
+def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stamp: Stamp | None = None) -> dict:
+    """Every scene of the size, each measured here unless ``rows_dir`` already holds its row;
+    ``stamp``: the commit and date a fresh row is recorded with (default: now)."""
     size = SIZES[size_name]
+    stamp = stamp or stamp_now(f"python -m rebar_synth bench --suite photos --size {size_name}")
     rows = []
     jobs = [(layout, extra, seed) for layout, extra in size.scenes for seed in size.seeds]
     for layout, extra, seed in tqdm(jobs, desc="bench photos", unit="scene", disable=None):
+        kept = rows_dir / f"{layout}-{seed:06d}.json" if rows_dir else None
+        if kept and kept.is_file():
+            rows.append(json.loads(kept.read_text(encoding="utf-8")))
+            continue
         with tempfile.TemporaryDirectory() as tmp:
-            rows.append(_one_scene(Path(tmp), layout, list(extra), seed, size))
+            row = _one_scene(Path(tmp), layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
+        rows.append(row)
+        if kept:
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            write_text(kept, json.dumps(row, indent=1, default=_plain))
     return {"size": size_name, "views": size.views, "resolution": size.resolution, "rows": rows}
+
+
+def _plain(value):
+    """numpy's numbers and arrays as JSON's."""
+    return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else str(value)
 
 
 def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> dict:
@@ -107,10 +129,12 @@ def photos_report(result: dict) -> str:
                  f"{result['size']}: walk, {result['views']} views, {result['resolution']} JPEG)", "",
              "| layout | seed | registered | scale error | camera error (median / max) | frame off: tilt / turn / origin "
              "| camera error in the best fit (median / max) | spacing ME / MAE / MRE "
-             "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect | measured at |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         if "failed" in row and "report" not in row:
-            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | |")
+            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | | "
+                         f"{_measured_at(row)} |")
             continue
         group = [row]
         sp = spacing_errors(group)
@@ -123,9 +147,13 @@ def photos_report(result: dict) -> str:
                      + f" | {sp['n']} of {sp['designed']} | "
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
                      + (f"{small:.1f} % ({n_small})" if small is not None else "-")
-                     + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s |")
+                     + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s | {_measured_at(row)} |")
     lines += ["", *_findings(rows)]
     return "\n".join(lines) + "\n"
+
+
+def _measured_at(row: dict) -> str:
+    return f"`{row['commit']}`, {row['date']}" if "commit" in row else "this run"
 
 
 def _frame_cell(row: dict) -> str:

@@ -38,7 +38,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     if "inspect" in suites:
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite(inspect_size))
     if "photos" in suites:
-        sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size))
+        rows = out.parent / "benchmarks" / "photos" / photos_size
+        sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size, rows, stamp))
     if "site" in suites:
         sections["site"] = site_suite.site_report(site_suite.run_site_suite(site_size))
     if "tradeoffs" in suites:

@@ -26,6 +26,19 @@ VALID_SPEC = {
 }
 
 
+# The files whose module fixtures render and reconstruct, slowest first.  They are collected first, and
+# `make test` keeps that order (--no-loadscope-reorder) instead of xdist's files-with-most-tests first,
+# which left the slowest files for last and one worker running them alone at the end.
+SLOWEST_FIRST = ("test_photo_scan.py", "test_tradeoffs.py", "test_photogrammetry.py", "test_inspection.py",
+                 "test_site_inspection.py", "test_extension.py", "test_dask_dataset.py", "test_bench_front.py",
+                 "test_scans.py", "test_dataset.py")
+
+
+def pytest_collection_modifyitems(items: list) -> None:
+    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each file keeps its order
+
+
 @pytest.fixture
 def valid_spec() -> dict:
     return copy.deepcopy(VALID_SPEC)
