@@ -16,6 +16,8 @@ Their public names are reachable from here too.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from typing import Callable
 
 import cv2
@@ -36,6 +38,7 @@ TOP_PERCENTILE = 99.0  # of the coarse sweep's heights: the top of what it saw, 
 # the sweep found none above the sparse points' top, and the full sweep stopped below the upper bars.
 PROBE_WIDTH_PX = 320
 PROBE_SCALES = (0.25, 0.5)
+MAX_PARALLEL_VIEWS = 4  # each view in flight holds its own working arrays: this bounds their memory
 
 __all__ = ["NEAR_PERCENTILE", "SWEEPS", "ScenePlane", "StereoOptions", "choose_neighbours", "dense_depth_maps",
            "depth_range", "dominant_plane", "plane_near_depth", "drop_grazing", "geometric_filter", "normals_from_depth", "pixel_rays",
@@ -64,22 +67,40 @@ def dense_depth_maps(images: list[np.ndarray], K: np.ndarray | list[np.ndarray],
     fallback = fallback_ranges(poses)
     if scene is not None:
         scene = reach_what_is_seen(images, Ks, poses, neighbours, points, scene, fallback, options)
-    depths, normals = [], []
-    for view in range(n):
+    def one_view(view: int) -> tuple[np.ndarray, np.ndarray]:
         if should_stop is not None and should_stop():
             raise KeyboardInterrupt("dense stereo stopped")
         camera = Ks[view], poses[view]
         near, far = depth_range(*camera, points, widths[view], heights[view], fallback=fallback[view])
         top = None if scene is None else plane_near_depth(*camera, scene, widths[view], heights[view])
         near = near if top is None else min(near, top / 1.2)
-        depth, normal = view_depth(view, images, Ks, poses, neighbours[view], near, far, options, scene)
-        depths.append(depth)
-        normals.append(normal)
-        if progress is not None:
-            progress(view + 1, n)
-    filtered = geometric_filter(depths, Ks, poses, neighbours, options.max_relative_error, options.min_consistent,
-                                options.max_reprojection_px)
+        return view_depth(view, images, Ks, poses, neighbours[view], near, far, options, scene)
+
+    depths, normals = zip(*_each_view(one_view, n, progress))
+    filtered = geometric_filter(list(depths), Ks, poses, neighbours, options.max_relative_error,
+                                options.min_consistent, options.max_reprojection_px)
     return [refit_normals(d, before, own_K, options.normal_window) for d, before, own_K in zip(filtered, normals, Ks)]
+
+
+def parallel_views() -> int:
+    """Views swept at once.  The sweep's time is numpy's and OpenCV's array work, which runs outside
+    Python's lock, so threads share the cores; each view in flight holds its own working arrays."""
+    return max(1, min(os.cpu_count() or 1, MAX_PARALLEL_VIEWS))
+
+
+def _each_view(one_view: Callable[[int], tuple], n: int, progress: Callable[[int, int], None] | None) -> list:
+    """``one_view(k)`` for every view, several at once, in view order; ``progress`` counts them as they end."""
+    results: list = [None] * n
+    pool = ThreadPoolExecutor(parallel_views(), thread_name_prefix="dense-view")
+    try:
+        futures = {pool.submit(one_view, view): view for view in range(n)}
+        for finished, future in enumerate(as_completed(futures), start=1):
+            results[futures[future]] = future.result()  # a view's error (or a stop) ends the whole run
+            if progress is not None:
+                progress(finished, n)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)  # the views not started are dropped, not run
+    return results
 
 
 def reach_what_is_seen(images, K, poses, neighbours, points, scene: ScenePlane, fallback, options: StereoOptions,

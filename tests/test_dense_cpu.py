@@ -438,6 +438,15 @@ def test_dense_depth_maps_reports_progress_filters_and_stops(ground):
         dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points, should_stop=lambda: True)
 
 
+def test_views_swept_at_once_give_the_same_maps_as_one_at_a_time(ground, monkeypatch):
+    together = dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points)
+    monkeypatch.setattr(dc, "MAX_PARALLEL_VIEWS", 1)
+    assert dc.parallel_views() == 1
+    alone = dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points)
+    for (depth, normal), (depth_alone, normal_alone) in zip(together, alone):
+        assert np.array_equal(depth, depth_alone) and np.array_equal(normal, normal_alone)
+
+
 def test_views_of_two_cameras_each_get_their_depth_through_their_own_lens_and_size(ground):
     """The cross of cameras with the side views a 1.3 times longer lens at 240 x 180 (as Export Labelled
     Sample hands over a scene's cameras): each map at its own size, its depth that of its own rays."""
