@@ -67,6 +67,7 @@ def dense_depth_maps(images: list[np.ndarray], K: np.ndarray | list[np.ndarray],
     fallback = fallback_ranges(poses)
     if scene is not None:
         scene = reach_what_is_seen(images, Ks, poses, neighbours, points, scene, fallback, options)
+
     def one_view(view: int) -> tuple[np.ndarray, np.ndarray]:
         if should_stop is not None and should_stop():
             raise KeyboardInterrupt("dense stereo stopped")
@@ -76,9 +77,10 @@ def dense_depth_maps(images: list[np.ndarray], K: np.ndarray | list[np.ndarray],
         near = near if top is None else min(near, top / 1.2)
         return view_depth(view, images, Ks, poses, neighbours[view], near, far, options, scene)
 
-    depths, normals = zip(*_each_view(one_view, n, progress))
-    filtered = geometric_filter(list(depths), Ks, poses, neighbours, options.max_relative_error,
-                                options.min_consistent, options.max_reprojection_px)
+    maps = _each_view(one_view, n, progress)
+    depths, normals = [depth for depth, _ in maps], [normal for _, normal in maps]
+    filtered = geometric_filter(depths, Ks, poses, neighbours, options.max_relative_error, options.min_consistent,
+                                options.max_reprojection_px)
     return [refit_normals(d, before, own_K, options.normal_window) for d, before, own_K in zip(filtered, normals, Ks)]
 
 

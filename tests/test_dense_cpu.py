@@ -419,11 +419,16 @@ def test_options_name_a_wrong_sweep():
 
 # ---------------------------------------------------------------- the whole thing, and timings
 
-def test_dense_depth_maps_reports_progress_filters_and_stops(ground):
+def test_dense_depth_maps_report_progress_match_one_view_at_a_time_filter_and_stop(ground, monkeypatch):
     calls = []
     maps = dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points,
                                progress=lambda k, n: calls.append((k, n)))
     assert calls == [(k, 5) for k in range(1, 6)]
+    monkeypatch.setattr(dc, "MAX_PARALLEL_VIEWS", 1)  # views swept one at a time give the same maps as at once
+    assert dc.parallel_views() == 1
+    for (depth, normal), (depth_alone, normal_alone) in zip(maps, dc.dense_depth_maps(ground.images, ground.K,
+                                                                                      ground.poses, ground.points)):
+        assert np.array_equal(depth, depth_alone) and np.array_equal(normal, normal_alone)
     assert len(maps) == 5
     for (depth, normals), truth in zip(maps, ground.depths):
         assert depth.shape == (HEIGHT, WIDTH) and depth.dtype == np.float32
@@ -436,15 +441,6 @@ def test_dense_depth_maps_reports_progress_filters_and_stops(ground):
         assert (normals[~valid] == 0).all()
     with pytest.raises(KeyboardInterrupt):
         dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points, should_stop=lambda: True)
-
-
-def test_views_swept_at_once_give_the_same_maps_as_one_at_a_time(ground, monkeypatch):
-    together = dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points)
-    monkeypatch.setattr(dc, "MAX_PARALLEL_VIEWS", 1)
-    assert dc.parallel_views() == 1
-    alone = dc.dense_depth_maps(ground.images, ground.K, ground.poses, ground.points)
-    for (depth, normal), (depth_alone, normal_alone) in zip(together, alone):
-        assert np.array_equal(depth, depth_alone) and np.array_equal(normal, normal_alone)
 
 
 def test_views_of_two_cameras_each_get_their_depth_through_their_own_lens_and_size(ground):
