@@ -84,13 +84,8 @@ def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stam
         rows.append(row)
         if kept:
             kept.parent.mkdir(parents=True, exist_ok=True)
-            write_text(kept, json.dumps(row, indent=1, default=_plain))
+            write_text(kept, json.dumps(row, indent=1))  # the report and scan errors are JSON's own types
     return {"size": size_name, "views": size.views, "resolution": size.resolution, "rows": rows}
-
-
-def _plain(value):
-    """numpy's numbers and arrays as JSON's."""
-    return value.tolist() if isinstance(value, (np.ndarray, np.generic)) else str(value)
 
 
 def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> dict:
