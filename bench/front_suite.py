@@ -6,8 +6,11 @@ Each capture is judged on the bars (completeness at 2 mm, fattening, the rebar-t
 its whole time; the front holds the captures no other beats on both time and bar completeness.
 The seeds are not seed 0, on which the dense stereo's settings were chosen.
 
-Sizes: ``full`` spans 480x360 to 1280x960, 2 to 8 samples and 32 to 64 views; ``tiny`` is the
-tests' small scene at two captures.
+Sizes: ``full`` spans 480x360 to 1280x960, 2 to 8 samples and 32 to 64 views on one seed; ``seeds``
+repeats the default capture and the cheaper sample count the full front found on three more seeds,
+its own section; ``tiny`` is the tests' small scene at two captures.  Each run's row is kept in
+``benchmarks/front/SIZE/`` with the commit and date that measured it (bench/kept_rows.py), so a
+size can be filled over several sittings.
 """
 
 from __future__ import annotations
@@ -21,8 +24,10 @@ from tqdm import tqdm
 from ..common.errors import UserError
 from ..pipeline.runner import run_sample
 from ..truth.usability import usable_of
-from .photogrammetry import SFM_BASE, SWEEP_SCENE
 from . import tradeoff_charts
+from .kept_rows import keep_row, kept_row
+from .photogrammetry import SFM_BASE, SWEEP_SCENE
+from .sections import Stamp, stamp_now
 from .tradeoff_report import pareto
 
 
@@ -45,6 +50,8 @@ class Size:
     scene: list
     captures: tuple
     seeds: tuple
+    section: str = "front"  # BENCHMARKS.md's section for this size
+    chart: str = "front_bars.png"
 
 
 def _scene_of(base: list[str]) -> list[str]:
@@ -67,25 +74,37 @@ SIZES = {
         Capture("640x480", 4, 48), Capture("640x480", 2, 48), Capture("640x480", 4, 64),
         Capture("480x360", 8, 64), Capture("960x720", 4, 32), Capture("960x720", 2, 48), Capture("1280x960", 2, 24),
     ), (1,)),
+    # seeds 2-4: none of them a seed a setting was chosen on (the dense stereo's seed 0, the full front's 1)
+    "seeds": Size(_scene_of(SFM_BASE), (Capture("640x480", 8, 48), Capture("640x480", 4, 48)), (2, 3, 4),
+                  "front-seeds", "front_seeds_bars.png"),
 }
 
 
-def run_front_suite(size_name: str = "full", charts: Path | None = None) -> dict:
+def run_front_suite(size_name: str = "full", charts: Path | None = None, rows_dir: Path | None = None,
+                    stamp: Stamp | None = None) -> dict:
+    """Every capture and seed of the size, each measured here unless ``rows_dir`` holds its row;
+    ``stamp``: the commit and date a fresh row is recorded with (default: now)."""
     if size_name not in SIZES:
         raise UserError(f"{size_name!r} is not a size; allowed: {', '.join(SIZES)}", field="--size")
     size = SIZES[size_name]
+    stamp = stamp or stamp_now(f"python -m rebar_synth bench --suite front --size {size_name}")
     rows = []
     jobs = [(capture, seed) for capture in size.captures for seed in size.seeds]
     for capture, seed in tqdm(jobs, desc="bench front", unit="sample", disable=None):
-        with tempfile.TemporaryDirectory() as tmp:
-            metrics = run_sample([*size.scene, *capture.arguments(), "--seed", str(seed)], Path(tmp) / "s")
-        rows.append(_row(capture, seed, metrics))
+        path = rows_dir / f"{capture.resolution}-{capture.samples}spp-{capture.views}views-{seed:06d}.json" if rows_dir else None
+        row = kept_row(path)
+        if row is None:
+            with tempfile.TemporaryDirectory() as tmp:
+                metrics = run_sample([*size.scene, *capture.arguments(), "--seed", str(seed)], Path(tmp) / "s")
+            row = _row(capture, seed, metrics) | {"commit": stamp.commit, "date": stamp.date}
+            keep_row(path, row | {"capture": vars(capture)})
+        rows.append(row | {"capture": Capture(**row["capture"]) if isinstance(row["capture"], dict) else capture})
     front = pareto([r for r in rows if r["usable"]], "total_s", "bars_pct")
     for r in rows:
         r["on_front"] = r["run"] in front
     if charts is not None:
-        front_chart(charts / "front_bars.png", rows)
-    return {"size": size_name, "scene": size.scene, "rows": rows}
+        front_chart(charts / size.chart, rows)
+    return {"size": size_name, "scene": size.scene, "rows": rows, "section": size.section, "chart": size.chart}
 
 
 def _row(capture: Capture, seed: int, metrics: dict | str) -> dict:
@@ -113,26 +132,89 @@ def _cell(value, fmt="{:.1f}") -> str:
 
 def front_report(result: dict) -> str:
     rows = result["rows"]
-    lines = ["", "## Photogrammetry at equal time: pixels, render samples and views (front)", "",
+    seeds = sorted({r["seed"] for r in rows})
+    title = ("Photogrammetry at equal time: pixels, render samples and views (front)" if len(seeds) == 1 else
+             f"Photogrammetry at equal time, seed by seed: {len(seeds)} seeds a capture (front, size {result['size']})")
+    lines = ["", f"## {title}", "",
              f"`sample {' '.join(result['scene'])} --resolution R --samples S --views V --seed K`, one process a run "
              f"(bench/front_suite.py, size {result['size']}). Bar completeness, fattening and rebar to bar as in the "
              "sfm section; on the front: no other usable run is both as fast and as complete on the bars, and "
              "better on one.", "",
-             "![front](benchmarks/front_bars.png)", "",
+             f"![front](benchmarks/{result.get('chart', 'front_bars.png')})", "",
              "| capture | seed | status | usable | total s | render s | SfM s | dense + fusion s | points | "
-             "camera RMSE mm | bar completeness % | fattened % | rebar to bar mm | on the front |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "camera RMSE mm | bar completeness % | fattened % | rebar to bar mm | on the front | measured at |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['capture'].name} | {r['seed']} | {r['status']} | {'yes' if r['usable'] else 'no'} | "
                      f"{_cell(r.get('total_s'), '{:.0f}')} | {_cell(r.get('render_s'), '{:.0f}')} | "
                      f"{_cell(r.get('sfm_s'), '{:.0f}')} | {_cell(r.get('dense_s'), '{:.0f}')} | "
                      f"{r.get('points', 0):,} | {_cell(r.get('camera_rmse_mm'), '{:.2f}')} | {_cell(r.get('bars_pct'))} | "
                      f"{_cell(r.get('fattened_pct'))} | {_cell(r.get('rebar_mm'), '{:.2f}')} | "
-                     f"{'yes' if r.get('on_front') else ''} |")
+                     f"{'yes' if r.get('on_front') else ''} | {_measured_at(r)} |")
     unusable = [r for r in rows if not r["usable"]]
     lines += [""] + [f"- {r['capture'].name}, seed {r['seed']}: not usable: {_unusable_reason(r)}." for r in unusable]
+    if len(seeds) > 1:
+        lines += ["", *_capture_means(rows), "", f"Over the seeds: {seeds_finding(rows)}."]
     lines += ["", f"Finding: {front_finding(rows)}.", ""]
     return "\n".join(lines)
+
+
+def _measured_at(row: dict) -> str:
+    return f"`{row['commit']}`, {row['date']}" if "commit" in row else "this run"
+
+
+def _by_capture(rows: list[dict]) -> dict:
+    """Each capture's usable runs, in the size's order."""
+    groups = {}
+    for r in rows:
+        groups.setdefault(r["capture"].name, [])
+        if r["usable"]:
+            groups[r["capture"].name].append(r)
+    return groups
+
+
+def _mean(runs: list[dict], key: str) -> float | None:
+    values = [r[key] for r in runs if r.get(key) is not None]
+    return sum(values) / len(values) if values else None
+
+
+def _capture_means(rows: list[dict]) -> list[str]:
+    """Per capture, the means over its usable runs, and the seed that kept the least of the bars."""
+    lines = ["| capture | usable | bar completeness % mean (worst seed) | fattened % | rebar to bar mm | total s | render s |",
+             "|---|---|---|---|---|---|---|"]
+    for name, runs in _by_capture(rows).items():
+        count = sum(r["capture"].name == name for r in rows)
+        if not runs:
+            lines.append(f"| {name} | 0 of {count} | - | - | - | - | - |")
+            continue
+        worst = min(runs, key=lambda r: r["bars_pct"])
+        lines.append(f"| {name} | {len(runs)} of {count} | {_cell(_mean(runs, 'bars_pct'))} (seed {worst['seed']}: "
+                     f"{worst['bars_pct']:.1f}) | {_cell(_mean(runs, 'fattened_pct'))} | "
+                     f"{_cell(_mean(runs, 'rebar_mm'), '{:.2f}')} | {_cell(_mean(runs, 'total_s'), '{:.0f}')} | "
+                     f"{_cell(_mean(runs, 'render_s'), '{:.0f}')} |")
+    return lines
+
+
+def seeds_finding(rows: list[dict]) -> str:
+    """Each capture against the one with the most of the bars on average, seed by seed."""
+    groups = {name: runs for name, runs in _by_capture(rows).items() if runs}
+    if not groups:
+        return f"none of the {len(rows)} runs was usable"
+    best_name = max(groups, key=lambda name: _mean(groups[name], "bars_pct"))
+    best = {r["seed"]: r for r in groups[best_name]}
+    parts = [f"{best_name} kept the most of the bars, {_mean(groups[best_name], 'bars_pct'):.1f} % on average in "
+             f"{_mean(groups[best_name], 'total_s'):.0f} s"]
+    for name, runs in groups.items():
+        paired = [(r, best[r["seed"]]) for r in runs if r["seed"] in best and name != best_name]
+        if not paired:
+            continue
+        bars = [r["bars_pct"] - b["bars_pct"] for r, b in paired]
+        seconds = [r["total_s"] - b["total_s"] for r, b in paired]
+        parts.append(f"{name}, on the {len(paired)} seeds both made usable, {min(bars):+.1f} to {max(bars):+.1f} "
+                     f"points of the bars and {sum(seconds) / len(seconds):+.0f} s a sample on average "
+                     f"(fattened {_cell(_mean([r for r, _ in paired], 'fattened_pct'))} % against "
+                     f"{_cell(_mean([b for _, b in paired], 'fattened_pct'))} %)")
+    return "; ".join(parts)
 
 
 def _unusable_reason(row: dict) -> str:

@@ -31,13 +31,13 @@ from tqdm import tqdm
 
 from ..common.errors import Unusable
 from ..formats import scans
-from ..formats.staged import write_text
 from ..inspection.design_check import inspect
 from ..model import spec as spec_mod
 from ..pipeline.photo_scan import PhotoScanOptions, reconstruct_photos
 from ..pipeline.runner import run_sample
 from ..pipeline.sample_photos import scan_errors, write_photos
 from .inspection import LARGE_MM, SMALL_MM, diameter_accuracy, spacing_errors
+from .kept_rows import keep_row, kept_row
 from .sections import Stamp, stamp_now
 
 TRUTH_FILES = ("cameras.json", "spec.json", "gt_points.ply", "colmap", "points.ply", "metrics.json", "coco.json",
@@ -75,16 +75,13 @@ def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stam
     rows = []
     jobs = [(layout, extra, seed) for layout, extra in size.scenes for seed in size.seeds]
     for layout, extra, seed in tqdm(jobs, desc="bench photos", unit="scene", disable=None):
-        kept = rows_dir / f"{layout}-{seed:06d}.json" if rows_dir else None
-        if kept and kept.is_file():
-            rows.append(json.loads(kept.read_text(encoding="utf-8")))
-            continue
-        with tempfile.TemporaryDirectory() as tmp:
-            row = _one_scene(Path(tmp), layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
+        path = rows_dir / f"{layout}-{seed:06d}.json" if rows_dir else None
+        row = kept_row(path)
+        if row is None:
+            with tempfile.TemporaryDirectory() as tmp:
+                row = _one_scene(Path(tmp), layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
+            keep_row(path, row)  # the report and scan errors are JSON's own types
         rows.append(row)
-        if kept:
-            kept.parent.mkdir(parents=True, exist_ok=True)
-            write_text(kept, json.dumps(row, indent=1))  # the report and scan errors are JSON's own types
     return {"size": size_name, "views": size.views, "resolution": size.resolution, "rows": rows}
 
 

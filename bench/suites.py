@@ -14,8 +14,10 @@ from ..formats.staged import write_text
 from . import build_suite, front_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, site_suite, tradeoffs
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
-ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "photos", "site")
+ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "front-seeds", "photos", "site")
             and not s.startswith("sweep-"))  # `--suite all`: these are their own runs
+SIZES_OF = {"tradeoffs": tradeoffs.SIZES, "scaleout": scaleout.SIZES, "front": front_suite.SIZES,
+            "photos": photos_suite.SIZES, "site": site_suite.SIZES, "inspect": inspection.SIZES}  # --size's
 
 
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
@@ -32,7 +34,9 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     if "sfm" in suites:
         sections["sfm"] = photogrammetry.sfm_report(photogrammetry.run_sfm_suite())
     if "front" in suites:
-        sections["front"] = front_suite.front_report(front_suite.run_front_suite(front_size, out.parent / "benchmarks"))
+        result = front_suite.run_front_suite(front_size, out.parent / "benchmarks",
+                                             out.parent / "benchmarks" / "front" / front_size, stamp)
+        sections[result["section"]] = front_suite.front_report(result)
     if "sweep" in suites:
         sections |= photogrammetry.run_sweep_suite(out.parent / "benchmarks", sweep_factors)
     if "inspect" in suites:

@@ -380,9 +380,11 @@ def cmd_bench(args) -> int:
     from ..bench import suites  # the benchmarks are a leaf: see the module docstring
 
     chosen = suites.ALL if args.suite == "all" else (args.suite,)
-    if args.size and args.suite not in ("tradeoffs", "scaleout", "front", "photos", "site", "inspect"):
-        raise UserError("--quick and --size apply to --suite tradeoffs, scaleout, front, photos, site and inspect",
-                        field="--size")
+    if args.size and args.suite not in suites.SIZES_OF:
+        raise UserError(f"--quick and --size apply to --suite {', '.join(suites.SIZES_OF)}", field="--size")
+    if args.size and args.size not in suites.SIZES_OF[args.suite]:
+        raise UserError(f"{args.size!r} is not a size of --suite {args.suite}; allowed: "
+                        f"{', '.join(suites.SIZES_OF[args.suite])}", field="--size")
     if args.factor and args.suite != "sweep":
         raise UserError("--factor applies to --suite sweep", field="--factor")
     executor = executor_options(args)

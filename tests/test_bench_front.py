@@ -16,7 +16,7 @@ from rebar_synth.capture import cameras as cam, render_presets
 @pytest.fixture(scope="module")
 def front(tmp_path_factory):
     charts = tmp_path_factory.mktemp("front")
-    return front_suite.run_front_suite("tiny", charts), charts
+    return front_suite.run_front_suite("tiny", charts, charts / "rows"), charts
 
 
 def test_every_capture_of_the_front_is_a_real_sample(front):
@@ -65,6 +65,49 @@ def test_the_finding_names_the_fastest_and_the_most_complete_of_the_usable_runs(
     assert f"the fastest, {fastest['capture'].name}, took {fastest['total_s']:.0f} s" in finding
     assert f"the most complete, {best['capture'].name}" in finding
     assert fastest["on_front"] and best["on_front"]
+
+
+def test_each_run_is_kept_with_its_commit_and_a_rerun_measures_none_again(front):
+    result, charts = front
+    kept = sorted((charts / "rows").glob("*.json"))
+    assert [p.name for p in kept] == ["320x240-4spp-12views-000001.json", "320x240-8spp-12views-000001.json"]
+    before = [p.stat().st_mtime_ns for p in kept]
+    again = front_suite.run_front_suite("tiny", None, charts / "rows")  # measuring would render for minutes
+    assert [p.stat().st_mtime_ns for p in kept] == before
+    strip = (lambda rows: [{k: v for k, v in r.items() if k != "on_front"} for r in rows])
+    assert strip(again["rows"]) == strip(result["rows"])
+    assert all(r["commit"] == result["rows"][0]["commit"] and r["date"] for r in again["rows"])
+    report = front_suite.front_report(again)
+    assert f"| `{again['rows'][0]['commit']}`, {again['rows'][0]['date']} |" in report
+
+
+def _judged_run(capture, seed: int, bars_pct: float, total_s: float, fattened_pct: float) -> dict:
+    return {"run": f"{capture.name} / {seed}", "capture": capture, "seed": seed, "status": "ok", "usable": True,
+            "total_s": total_s, "render_s": total_s / 2, "sfm_s": 60.0, "dense_s": 90.0, "points": 1_000_000,
+            "camera_rmse_mm": 0.2, "bars_pct": bars_pct, "fattened_pct": fattened_pct, "rebar_mm": 0.9,
+            "on_front": False}
+
+
+def test_over_several_seeds_each_capture_has_its_means_worst_seed_and_paired_difference():
+    four, eight = front_suite.Capture("640x480", 4, 48), front_suite.Capture("640x480", 8, 48)
+    rows = []
+    for seed, (bars_4, bars_8) in zip((2, 3, 4), ((70.0, 71.0), (60.0, 58.0), (65.0, 63.0))):
+        rows += [_judged_run(four, seed, bars_4, 400.0 + seed, 30.0), _judged_run(eight, seed, bars_8, 500.0 + seed, 28.0)]
+    report = front_suite.front_report({"size": "seeds", "scene": [], "rows": rows, "chart": "front_seeds_bars.png"})
+    assert "3 seeds a capture" in report and "benchmarks/front_seeds_bars.png" in report
+    assert f"| {four.name} | 3 of 3 | 65.0 (seed 3: 60.0) | 30.0 | 0.90 | 403 | 202 |" in report
+    assert f"| {eight.name} | 3 of 3 | 64.0 (seed 3: 58.0) | 28.0 | 0.90 | 503 | 252 |" in report
+    finding = front_suite.seeds_finding(rows)
+    assert finding.startswith(f"{four.name} kept the most of the bars, 65.0 % on average in 403 s")
+    assert f"{eight.name}, on the 3 seeds both made usable, -2.0 to +1.0 points of the bars and +100 s" in finding
+    assert "(fattened 28.0 % against 30.0 %)" in finding
+
+
+def test_a_size_the_suite_lacks_is_one_line_naming_the_flag():
+    done = run_cli("bench", "--suite", "photos", "--size", "seeds")
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "error: --size: 'seeds' is not a size of --suite photos; allowed: full, quick, tiny"]
 
 
 def test_samples_are_recorded_in_the_spec_and_reach_cycles(tmp_path):
