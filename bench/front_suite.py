@@ -7,8 +7,8 @@ its whole time; the front holds the captures no other beats on both time and bar
 The seeds are not seed 0, on which the dense stereo's settings were chosen.
 
 Sizes: ``full`` spans 480x360 to 1280x960, 2 to 8 samples and 32 to 64 views on one seed; ``seeds``
-repeats the default capture and the cheaper sample count the full front found on three more seeds,
-its own section; ``tiny`` is the tests' small scene at two captures.  Each run's row is kept in
+repeats the default capture at the draft preset's 4 samples and at the 8 it had before, on three
+more seeds, its own section; ``tiny`` is the tests' small scene at two captures.  Each run's row is kept in
 ``benchmarks/front/SIZE/`` with the commit and date that measured it (bench/kept_rows.py), so a
 size can be filled over several sittings.
 """
@@ -25,7 +25,7 @@ from ..common.errors import UserError
 from ..pipeline.runner import run_sample
 from ..truth.usability import usable_of
 from . import tradeoff_charts
-from .kept_rows import keep_row, kept_row
+from .kept_rows import keep_row, kept_row, measured_at
 from .photogrammetry import SFM_BASE, SWEEP_SCENE
 from .sections import Stamp, stamp_now
 from .tradeoff_report import pareto
@@ -70,7 +70,7 @@ def _scene_of(base: list[str]) -> list[str]:
 SIZES = {
     "tiny": Size(_scene_of(SWEEP_SCENE), (Capture("320x240", 4, 12), Capture("320x240", 8, 12)), (1,)),
     "full": Size(_scene_of(SFM_BASE), (
-        Capture("640x480", 8, 48),  # the default before this suite
+        Capture("640x480", 8, 48),  # the draft preset's samples before the seeds size
         Capture("640x480", 4, 48), Capture("640x480", 2, 48), Capture("640x480", 4, 64),
         Capture("480x360", 8, 64), Capture("960x720", 4, 32), Capture("960x720", 2, 48), Capture("1280x960", 2, 24),
     ), (1,)),
@@ -91,7 +91,8 @@ def run_front_suite(size_name: str = "full", charts: Path | None = None, rows_di
     rows = []
     jobs = [(capture, seed) for capture in size.captures for seed in size.seeds]
     for capture, seed in tqdm(jobs, desc="bench front", unit="sample", disable=None):
-        path = rows_dir / f"{capture.resolution}-{capture.samples}spp-{capture.views}views-{seed:06d}.json" if rows_dir else None
+        path = rows_dir / f"{capture.resolution}-{capture.samples}spp-{capture.views}views-{seed:06d}.json" \
+            if rows_dir else None
         row = kept_row(path)
         if row is None:
             with tempfile.TemporaryDirectory() as tmp:
@@ -150,17 +151,13 @@ def front_report(result: dict) -> str:
                      f"{_cell(r.get('sfm_s'), '{:.0f}')} | {_cell(r.get('dense_s'), '{:.0f}')} | "
                      f"{r.get('points', 0):,} | {_cell(r.get('camera_rmse_mm'), '{:.2f}')} | {_cell(r.get('bars_pct'))} | "
                      f"{_cell(r.get('fattened_pct'))} | {_cell(r.get('rebar_mm'), '{:.2f}')} | "
-                     f"{'yes' if r.get('on_front') else ''} | {_measured_at(r)} |")
+                     f"{'yes' if r.get('on_front') else ''} | {measured_at(r)} |")
     unusable = [r for r in rows if not r["usable"]]
     lines += [""] + [f"- {r['capture'].name}, seed {r['seed']}: not usable: {_unusable_reason(r)}." for r in unusable]
     if len(seeds) > 1:
         lines += ["", *_capture_means(rows), "", f"Over the seeds: {seeds_finding(rows)}."]
     lines += ["", f"Finding: {front_finding(rows)}.", ""]
     return "\n".join(lines)
-
-
-def _measured_at(row: dict) -> str:
-    return f"`{row['commit']}`, {row['date']}" if "commit" in row else "this run"
 
 
 def _by_capture(rows: list[dict]) -> dict:
@@ -180,7 +177,8 @@ def _mean(runs: list[dict], key: str) -> float | None:
 
 def _capture_means(rows: list[dict]) -> list[str]:
     """Per capture, the means over its usable runs, and the seed that kept the least of the bars."""
-    lines = ["| capture | usable | bar completeness % mean (worst seed) | fattened % | rebar to bar mm | total s | render s |",
+    lines = ["| capture | usable | bar completeness % mean (worst seed) | fattened % | rebar to bar mm | total s "
+             "| render s |",
              "|---|---|---|---|---|---|---|"]
     for name, runs in _by_capture(rows).items():
         count = sum(r["capture"].name == name for r in rows)

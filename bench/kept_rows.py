@@ -26,3 +26,8 @@ def keep_row(path: Path | None, row: dict) -> None:
         return
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text(path, json.dumps(row, indent=1))
+
+
+def measured_at(row: dict) -> str:
+    """The commit and date that measured a kept row; "this run" for one measured before rows were kept."""
+    return f"`{row['commit']}`, {row['date']}" if "commit" in row else "this run"

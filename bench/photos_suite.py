@@ -37,7 +37,7 @@ from ..pipeline.photo_scan import PhotoScanOptions, reconstruct_photos
 from ..pipeline.runner import run_sample
 from ..pipeline.sample_photos import scan_errors, write_photos
 from .inspection import LARGE_MM, SMALL_MM, diameter_accuracy, spacing_errors
-from .kept_rows import keep_row, kept_row
+from .kept_rows import keep_row, kept_row, measured_at
 from .sections import Stamp, stamp_now
 
 TRUTH_FILES = ("cameras.json", "spec.json", "gt_points.ply", "colmap", "points.ply", "metrics.json", "coco.json",
@@ -126,7 +126,7 @@ def photos_report(result: dict) -> str:
     for row in rows:
         if "failed" in row and "report" not in row:
             lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | | "
-                         f"{_measured_at(row)} |")
+                         f"{measured_at(row)} |")
             continue
         group = [row]
         sp = spacing_errors(group)
@@ -139,13 +139,9 @@ def photos_report(result: dict) -> str:
                      + f" | {sp['n']} of {sp['designed']} | "
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
                      + (f"{small:.1f} % ({n_small})" if small is not None else "-")
-                     + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s | {_measured_at(row)} |")
+                     + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s | {measured_at(row)} |")
     lines += ["", *_findings(rows)]
     return "\n".join(lines) + "\n"
-
-
-def _measured_at(row: dict) -> str:
-    return f"`{row['commit']}`, {row['date']}" if "commit" in row else "this run"
 
 
 def _frame_cell(row: dict) -> str:
