@@ -100,12 +100,20 @@ def run_front_suite(size_name: str = "full", charts: Path | None = None, rows_di
             row = _row(capture, seed, metrics) | {"commit": stamp.commit, "date": stamp.date}
             keep_row(path, row | {"capture": vars(capture)})
         rows.append(row | {"capture": Capture(**row["capture"]) if isinstance(row["capture"], dict) else capture})
-    front = pareto([r for r in rows if r["usable"]], "total_s", "bars_pct")
-    for r in rows:
-        r["on_front"] = r["run"] in front
+    mark_fronts(rows)
     if charts is not None:
         front_chart(charts / size.chart, rows)
     return {"size": size_name, "scene": size.scene, "rows": rows, "section": size.section, "chart": size.chart}
+
+
+def mark_fronts(rows: list[dict]) -> None:
+    """``on_front`` for each run: no other usable run of its seed is both as fast and as complete on the
+    bars, and better on one (a front compares captures of one scene)."""
+    fronts = set()
+    for seed in {r["seed"] for r in rows}:
+        fronts |= set(pareto([r for r in rows if r["usable"] and r["seed"] == seed], "total_s", "bars_pct"))
+    for r in rows:
+        r["on_front"] = r["run"] in fronts
 
 
 def _row(capture: Capture, seed: int, metrics: dict | str) -> dict:
@@ -140,7 +148,7 @@ def front_report(result: dict) -> str:
              f"`sample {' '.join(result['scene'])} --resolution R --samples S --views V --seed K`, one process a run "
              f"(bench/front_suite.py, size {result['size']}). Bar completeness, fattening and rebar to bar as in the "
              "sfm section; on the front: no other usable run is both as fast and as complete on the bars, and "
-             "better on one.", "",
+             "better on one (with several seeds: on that seed's scene).", "",
              f"![front](benchmarks/{result.get('chart', 'front_bars.png')})", "",
              "| capture | seed | status | usable | total s | render s | SfM s | dense + fusion s | points | "
              "camera RMSE mm | bar completeness % | fattened % | rebar to bar mm | on the front | measured at |",
@@ -154,9 +162,10 @@ def front_report(result: dict) -> str:
                      f"{'yes' if r.get('on_front') else ''} | {measured_at(r)} |")
     unusable = [r for r in rows if not r["usable"]]
     lines += [""] + [f"- {r['capture'].name}, seed {r['seed']}: not usable: {_unusable_reason(r)}." for r in unusable]
-    if len(seeds) > 1:
-        lines += ["", *_capture_means(rows), "", f"Over the seeds: {seeds_finding(rows)}."]
-    lines += ["", f"Finding: {front_finding(rows)}.", ""]
+    if len(seeds) > 1:  # runs of different scenes: compared seed by seed, not with each other
+        lines += ([""] if unusable else []) + [*_capture_means(rows), "", f"Finding: {seeds_finding(rows)}.", ""]
+    else:
+        lines += ["", f"Finding: {front_finding(rows)}.", ""]
     return "\n".join(lines)
 
 

@@ -95,12 +95,22 @@ def test_over_several_seeds_each_capture_has_its_means_worst_seed_and_paired_dif
         rows += [_judged_run(four, seed, bars_4, 400.0 + seed, 30.0), _judged_run(eight, seed, bars_8, 500.0 + seed, 28.0)]
     report = front_suite.front_report({"size": "seeds", "scene": [], "rows": rows, "chart": "front_seeds_bars.png"})
     assert "3 seeds a capture" in report and "benchmarks/front_seeds_bars.png" in report
+    assert f"Finding: {front_suite.seeds_finding(rows)}." in report and "the fastest" not in report
     assert f"| {four.name} | 3 of 3 | 65.0 (seed 3: 60.0) | 30.0 | 0.90 | 403 | 202 |" in report
     assert f"| {eight.name} | 3 of 3 | 64.0 (seed 3: 58.0) | 28.0 | 0.90 | 503 | 252 |" in report
     finding = front_suite.seeds_finding(rows)
     assert finding.startswith(f"{four.name} kept the most of the bars, 65.0 % on average in 403 s")
     assert f"{eight.name}, on the 3 seeds both made usable, -2.0 to +1.0 points of the bars and +100 s" in finding
     assert "(fattened 28.0 % against 30.0 %)" in finding
+
+
+def test_with_several_seeds_a_run_is_on_its_own_seeds_front():
+    four, eight = front_suite.Capture("640x480", 4, 48), front_suite.Capture("640x480", 8, 48)
+    # seed 3's scene is slower and keeps less of its bars: beside seed 2's runs it would be off any front
+    rows = [_judged_run(four, 2, 80.0, 300.0, 20.0), _judged_run(eight, 2, 81.0, 500.0, 20.0),
+            _judged_run(four, 3, 60.0, 600.0, 20.0), _judged_run(eight, 3, 59.0, 800.0, 20.0)]
+    front_suite.mark_fronts(rows)
+    assert [r["on_front"] for r in rows] == [True, True, True, False]
 
 
 def test_a_size_the_suite_lacks_is_one_line_naming_the_flag():
