@@ -252,11 +252,13 @@ def front_chart(path: Path, rows: list[dict]) -> None:
     plt = tradeoff_charts._plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=110)
     done = [r for r in rows if r.get("bars_pct") is not None]
+    several = len({r["seed"] for r in done}) > 1
     for ax, key, label in ((axes[0], "bars_pct", "bar completeness at 2 mm (%)"),
                            (axes[1], "fattened_pct", "fattened points near bars (%)")):
         for r in done:
             ax.scatter(r["total_s"], r[key], s=40, color="#c0392b" if r.get("on_front") else "#7f8c8d", zorder=3)
-            ax.annotate(r["capture"].name, (r["total_s"], r[key]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            label = f"{r['capture'].name}, seed {r['seed']}" if several else r["capture"].name
+            ax.annotate(label, (r["total_s"], r[key]), fontsize=6, xytext=(3, 3), textcoords="offset points")
         ax.set_xlabel("seconds per sample (2 cores)")
         ax.set_ylabel(label)
     axes[0].set_title("time against bar completeness (red: the front)")
