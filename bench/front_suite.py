@@ -257,8 +257,8 @@ def front_chart(path: Path, rows: list[dict]) -> None:
                            (axes[1], "fattened_pct", "fattened points near bars (%)")):
         for r in done:
             ax.scatter(r["total_s"], r[key], s=40, color="#c0392b" if r.get("on_front") else "#7f8c8d", zorder=3)
-            label = f"{r['capture'].name}, seed {r['seed']}" if several else r["capture"].name
-            ax.annotate(label, (r["total_s"], r[key]), fontsize=6, xytext=(3, 3), textcoords="offset points")
+            run = f"{r['capture'].name}, seed {r['seed']}" if several else r["capture"].name
+            ax.annotate(run, (r["total_s"], r[key]), fontsize=6, xytext=(3, 3), textcoords="offset points")
         ax.set_xlabel("seconds per sample (2 cores)")
         ax.set_ylabel(label)
     axes[0].set_title("time against bar completeness (red: the front)")

@@ -21,7 +21,10 @@ PRESETS = {
     # noise is what breaks SfM at low resolution.  Measured on 12 walk views at 320x240 (2 cores):
     # 8 samples without the denoiser 17 s, 350 sparse points, cameras 5.6 mm RMS from the truth;
     # with FAST 25 s, 3114 points, 0.14 mm; 16 samples with FAST 41 s, 3383 points, 0.14 mm.
-    "draft": RenderPreset(8, True, 2, "FAST"),
+    # The render's time runs with the samples.  From 640x480 up, 4 denoised samples keep the cameras and
+    # the AprilTag's scale as well as 8, and a little less of the bars, for a third less time
+    # (BENCHMARKS.md, front-seeds).  Smaller images keep 8 (SMALL_DRAFT_SAMPLES).
+    "draft": RenderPreset(4, True, 2, "FAST"),
     "standard": RenderPreset(16, True, 4),
     "final": RenderPreset(64, True, 8),
 }
@@ -56,14 +59,27 @@ def check_samples(samples: int | None) -> int | None:
     return samples
 
 
+# Below this many pixels a tag's edge or a bar spans few of them, and the draft's noise shows: at 4
+# samples the tests' 320x240 scenes gave an AprilTag scale 0.29 % off (8 samples: under 0.25 %) and
+# cameras turned 0.33 degrees (under 0.3).
+SMALL_IMAGE_PIXELS = 640 * 480
+SMALL_DRAFT_SAMPLES = 8
+
+
 def of_capture(capture: dict) -> RenderPreset:
-    """The capture's preset, with its own sample count where it gives one (``capture.samples``)."""
-    chosen = preset(capture["preset"])
+    """The capture's preset at its smallest image, with its own sample count where it gives one
+    (``capture.samples``)."""
+    sizes = capture.get("resolution") or []
+    sizes = [sizes] if sizes and not isinstance(sizes[0], (list, tuple)) else sizes
+    chosen = preset(capture["preset"], min((w * h for w, h in sizes), default=None))
     samples = check_samples(capture.get("samples"))
     return chosen if samples is None else replace(chosen, samples=samples)
 
 
-def preset(name: str) -> RenderPreset:
+def preset(name: str, pixels: int | None = None) -> RenderPreset:
+    """The named preset for images of ``pixels`` (width x height; None: any size)."""
     if name not in PRESETS:
         raise UserError(f"{name!r} is not a render preset; allowed: {', '.join(PRESETS)}", field="--preset")
+    if name == "draft" and pixels is not None and pixels < SMALL_IMAGE_PIXELS:
+        return replace(PRESETS[name], samples=SMALL_DRAFT_SAMPLES)
     return PRESETS[name]

@@ -73,7 +73,8 @@ class REBAR_OT_sample_cameras(StageOperator, stage="capture"):
         geometry = spec["geometry"]
         ribs = rib_tolerance(bar_models(spec), geometry["level_of_detail"], geometry["target_gsd_mm"] / 1000)
         chosen = render_presets.resolve(settings.preset, ribs_modelled=ribs > 0)
-        render.configure(context.scene, intrinsics, render_presets.preset(chosen), spec["seed"])
+        render.configure(context.scene, intrinsics, render_presets.preset(chosen, intrinsics.width * intrinsics.height),
+                         spec["seed"])
         render.place_cameras(context.scene, intrinsics, poses)
         return f"{len(poses)} cameras placed ({sampler}){short}"
 

@@ -27,7 +27,7 @@ class RebarSynthCaptureSettings(StageSettings, bpy.types.PropertyGroup):
     resolution_y: IntProperty(name="Height", min=16, max=8192, default=480, subtype="PIXEL")
     preset: EnumProperty(name="Render Preset", default="auto", items=[
         ("auto", "Auto", "Draft, or Standard where the level of detail models ribs"),
-        ("draft", "Draft", "8 samples, fast denoiser"), ("standard", "Standard", "16 samples, denoised"),
+        ("draft", "Draft", "4 samples (8 under 640x480), fast denoiser"), ("standard", "Standard", "16 samples, denoised"),
         ("final", "Final", "64 samples, denoised, 8 bounces")])
     render_dir: StringProperty(name="Render Folder", subtype="DIR_PATH", default="//renders/")
 

@@ -136,6 +136,16 @@ def test_samples_are_recorded_in_the_spec_and_reach_cycles(tmp_path):
     assert bpy.context.scene.cycles.samples == render_presets.PRESETS["draft"].samples
 
 
+def test_the_draft_keeps_more_samples_on_small_images_and_a_given_count_wins():
+    def samples(**capture):
+        return render_presets.of_capture({"preset": "draft", **capture}).samples
+    assert samples(resolution=[640, 480]) == 4 and samples(resolution=[1920, 1440]) == 4
+    assert samples(resolution=[320, 240]) == render_presets.SMALL_DRAFT_SAMPLES == 8
+    assert samples(resolution=[[1920, 1440], [480, 360]]) == 8  # views of several sizes: the smallest decides
+    assert samples(resolution=[320, 240], samples=2) == 2
+    assert render_presets.of_capture({"preset": "standard", "resolution": [320, 240]}).samples == 16
+
+
 def test_bad_samples_are_one_line_naming_the_flag(tmp_path):
     done = run_cli("sample", "--mode", "mesh", "--samples", "0", "--out", str(tmp_path / "s"))
     assert done.returncode == 2
