@@ -60,8 +60,8 @@ def check_samples(samples: int | None) -> int | None:
 
 
 # Below this many pixels a tag's edge or a bar spans few of them, and the draft's noise shows: at 4
-# samples the tests' 320x240 scenes gave an AprilTag scale 0.29 % off (8 samples: under 0.25 %) and
-# cameras turned 0.33 degrees (under 0.3).
+# samples the tests' small scenes (320x240 and less) gave an AprilTag scale 0.29 % off (0.13 % at 8)
+# and cameras turned 0.33 degrees (under 0.3 at 8).
 SMALL_IMAGE_PIXELS = 640 * 480
 SMALL_DRAFT_SAMPLES = 8
 

@@ -367,8 +367,8 @@ def _bench_command(commands) -> None:
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")
     size.add_argument("--size", choices=("tiny", "quick", "seeds", "full"),
-                      help="tradeoffs grid, scaleout samples, front captures (seeds: the default capture and its "
-                           "cheaper sample count on more seeds), photos and site scenes, or inspect seeds (default full)")
+                      help="tradeoffs grid, scaleout samples, front captures (seeds: the default capture at 4 and 8 "
+                           "render samples on more seeds), photos and site scenes, or inspect seeds (default full)")
     _executor_arguments(bench, "with --suite tradeoffs: where its runs run")
 
 
