@@ -99,7 +99,7 @@ def run_front_suite(size_name: str = "full", charts: Path | None = None, rows_di
                 metrics = run_sample([*size.scene, *capture.arguments(), "--seed", str(seed)], Path(tmp) / "s")
             row = _row(capture, seed, metrics) | {"commit": stamp.commit, "date": stamp.date}
             keep_row(path, row | {"capture": vars(capture)})
-        rows.append(row | {"capture": Capture(**row["capture"]) if isinstance(row["capture"], dict) else capture})
+        rows.append(row | {"capture": capture})  # a kept row holds its capture as JSON: the file is this one's
     mark_fronts(rows)
     if charts is not None:
         front_chart(charts / size.chart, rows)
