@@ -17,8 +17,8 @@ from ..formats import scans
 from ..formats.mesh_export import SUFFIXES as MESH_EXPORT_SUFFIXES
 from ..formats.oneformer3d import REBAR_CLASS_IDS
 from ..model import defects, layouts, spec as spec_mod
-from ..model.appearance import hdri_files
-from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS
+from ..model.appearance import DEFAULT_FINISH, hdri_files
+from ..model.spec import GROUND_TYPES, LIGHTING_TYPES, LOD_LEVELS, STEEL_FINISHES
 from ..pipeline import quality_presets
 from ..pipeline.photo_scan import CAMERA_MODELS, PhotoScanOptions
 from ..pipeline.executors import CLUSTERS, DEFAULT_TIMEOUT_S, EXECUTORS, ExecutorOptions
@@ -87,6 +87,7 @@ def _make_commands(commands) -> None:
     data.add_argument("--hdri-dir", type=Path)
     data.add_argument("--ground", choices=GROUND_TYPES)
     data.add_argument("--lighting", choices=LIGHTING_TYPES)
+    data.add_argument("--steel", choices=STEEL_FINISHES)
     data.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
     _executor_arguments(data)
     _capture_arguments(data)
@@ -105,6 +106,7 @@ def _make_commands(commands) -> None:
     sweep.add_argument("--param", action="append", default=[], metavar="NAME=VALUE")
     sweep.add_argument("--ground", choices=GROUND_TYPES)
     sweep.add_argument("--lighting", choices=LIGHTING_TYPES)
+    sweep.add_argument("--steel", choices=STEEL_FINISHES)
     sweep.add_argument("--level-of-detail", choices=LOD_LEVELS)
     sweep.add_argument("--hdri-dir", type=Path)
     _executor_arguments(sweep)
@@ -416,6 +418,9 @@ def _scene_arguments(parser) -> None:
     parser.add_argument("--hdri-dir", type=Path, help="folder of .hdr/.exr files to light with")
     parser.add_argument("--ground", choices=GROUND_TYPES, help="ground material (default: drawn from the seed)")
     parser.add_argument("--lighting", choices=LIGHTING_TYPES, help="hdri or sky (default: drawn from the seed)")
+    parser.add_argument("--steel", choices=STEEL_FINISHES,
+                        help="the bars' finish: mixed (mill scale, some rust; the default), rusty or bright "
+                             "(shiny steel mirrors the sky, which photogrammetry places inside the bar)")
     parser.add_argument("--defects", help="as-built defects: 'random' (one of each kind), a JSON list or a .json "
                                           "file, e.g. '[{\"type\": \"shift\", \"bar\": 3, \"by_m\": 0.04}]'; "
                                           f"kinds: {', '.join(defects.KINDS)}")
@@ -572,6 +577,9 @@ def _design_from_args(args) -> dict:
     if args.spec is not None:
         if args.param:
             raise UserError("layout parameters apply to --layout, not to --spec", field="--param")
+        if args.steel:
+            raise UserError(f"{args.steel!r} applies to --layout; a spec's bars carry their own appearance",
+                            field="--steel")
         document = spec_mod.load(args.spec)
         geometry = document.setdefault("geometry", {}) if isinstance(document.get("geometry", {}), dict) else None
         if geometry is not None and args.level_of_detail:
@@ -582,7 +590,7 @@ def _design_from_args(args) -> dict:
     return layouts.make_spec(args.layout or "slab", args.seed, parse_params(args.param),
                              level_of_detail=args.level_of_detail or "auto", target_gsd_mm=args.gsd_mm,
                              hdri_files=hdri_files(args.hdri_dir), ground_type=args.ground,
-                             lighting_type=args.lighting)
+                             lighting_type=args.lighting, steel_finish=args.steel or DEFAULT_FINISH)
 
 
 def forwarded_sample_arguments(args) -> list[str]:
@@ -594,7 +602,7 @@ def forwarded_sample_arguments(args) -> list[str]:
                  args.mapper, "--min-registered", str(args.min_registered), "--dense-backend", args.dense_backend]
     forwarded += [arg for p in args.param for arg in ("--param", p)]
     for flag, value in (("--distance", args.distance), ("--level-of-detail", args.level_of_detail),
-                        ("--ground", args.ground), ("--lighting", args.lighting),
+                        ("--ground", args.ground), ("--lighting", args.lighting), ("--steel", args.steel),
                         ("--samples", None if args.samples is None else str(args.samples)),
                         ("--apriltag-mm", None if args.apriltag_mm is None else str(args.apriltag_mm)),
                         ("--hdri-dir", str(args.hdri_dir.resolve()) if args.hdri_dir else None)):

@@ -27,25 +27,38 @@ def hdri_files(folder: Path | None, field: str = "--hdri-dir") -> list[str] | No
     return files
 
 
-def random_steel_defaults(seed: int) -> dict:
-    """Scene-wide steel look: rust colour and the scale of the stain textures."""
+# The steel's finish: (metallic, roughness, rust) ranges each bar draws from.  Shiny steel mirrors the
+# sky, and multi-view stereo places a convex mirror's reflections behind its surface, so the finish
+# decides how much of a photogrammetric bar lies inside the steel (bench --suite sweep --factor steel).
+STEEL_FINISHES = {
+    "mixed": ((0.55, 1.0), (0.30, 0.75), (0.0, 0.6)),  # mill scale, some of it rusting: the default
+    "rusty": ((0.0, 0.3), (0.75, 0.95), (0.5, 1.0)),  # weeks on site: oxide over most of the bar
+    "bright": ((0.9, 1.0), (0.20, 0.35), (0.0, 0.1)),  # fresh from the mill, lightly oiled
+}
+DEFAULT_FINISH = "mixed"
+
+
+def random_steel_defaults(seed: int, finish: str = DEFAULT_FINISH) -> dict:
+    """Scene-wide steel look: the finish its bars draw from, rust colour and the scale of the stain textures."""
     rng = stream(seed, "appearance")
     return {
+        "finish": finish,
         "rust_color": [float(rng.uniform(0.28, 0.42)), float(rng.uniform(0.10, 0.17)), float(rng.uniform(0.03, 0.07))],
         "texture_scale": float(rng.uniform(150.0, 400.0)),  # per meter: speckle at mm scale
     }
 
 
-def random_bar_appearance(seed: int, bar_id: int) -> dict:
-    """Mill-scale grey to brown steel, with seeded rust and stain amounts."""
+def random_bar_appearance(seed: int, bar_id: int, finish: str = DEFAULT_FINISH) -> dict:
+    """Mill-scale grey to brown steel of the ``finish`` (STEEL_FINISHES), with seeded rust and stain amounts."""
     rng = stream(seed, "appearance", bar_id)
+    metallic, roughness, rust = STEEL_FINISHES[finish]
     grey = float(rng.uniform(0.08, 0.30))
     warmth = float(rng.uniform(0.0, 0.06))
     return {
         "base_color": [grey + warmth, grey + 0.3 * warmth, grey - 0.2 * warmth],
-        "metallic": float(rng.uniform(0.55, 1.0)),
-        "roughness": float(rng.uniform(0.30, 0.75)),
-        "rust": float(rng.uniform(0.0, 0.6)),
+        "metallic": float(rng.uniform(*metallic)),
+        "roughness": float(rng.uniform(*roughness)),
+        "rust": float(rng.uniform(*rust)),
         "stain": float(rng.uniform(0.0, 0.5)),
         "texture_offset": float(rng.uniform(0.0, 1000.0)),
     }

@@ -183,10 +183,12 @@ def _checked(p: Param, value, field: str):
 
 def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of_detail: str = "auto",
               target_gsd_mm: float | None = None, hdri_files: list[str] | None = None,
-              ground_type: str | None = None, lighting_type: str | None = None) -> dict:
+              ground_type: str | None = None, lighting_type: str | None = None,
+              steel_finish: str = appearance.DEFAULT_FINISH) -> dict:
     """The complete spec of one scene, defaults filled and validated.
 
-    ``ground_type`` and ``lighting_type`` force a choice the seed would otherwise make.
+    ``ground_type`` and ``lighting_type`` force a choice the seed would otherwise make; ``steel_finish``
+    names the ranges the bars' looks are drawn from (appearance.STEEL_FINISHES).
     """
     if level_of_detail not in LOD_LEVELS:
         raise UserError(f"{level_of_detail!r} is not allowed; allowed: {', '.join(LOD_LEVELS)}",
@@ -197,6 +199,9 @@ def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of
     if lighting_type is not None and lighting_type not in spec_mod.LIGHTING_TYPES:
         raise UserError(f"{lighting_type!r} is not allowed; allowed: {', '.join(spec_mod.LIGHTING_TYPES)}",
                         field="lighting.type")
+    if steel_finish not in spec_mod.STEEL_FINISHES:
+        raise UserError(f"{steel_finish!r} is not allowed; allowed: {', '.join(spec_mod.STEEL_FINISHES)}",
+                        field="appearance.finish")
     params = resolve_params(layout, seed, overrides)
     bars = _BUILD[layout](params, stream(seed, "layout", 1))
     for i, bar in enumerate(bars, start=1):
@@ -207,7 +212,7 @@ def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of
         "schema": SCHEMA, "version": VERSION, "seed": seed, "units": "m",
         "layout": {"rule": layout, "params": params},
         "geometry": geometry,
-        "appearance": appearance.random_steel_defaults(seed),
+        "appearance": appearance.random_steel_defaults(seed, steel_finish),
         "lighting": appearance.random_lighting(seed, hdri_files, lighting_type),
         "ground": appearance.random_ground(seed, ground_type),
         "capture": {},

@@ -27,6 +27,7 @@ RIB_TYPES = ("plain", "transverse", "bamboo", "helical")
 LOD_LEVELS = ("auto", "plain", "coarse", "full")
 GROUND_TYPES = ("concrete", "plywood", "soil", "none")
 LIGHTING_TYPES = ("hdri", "sky")
+STEEL_FINISHES = tuple(appearance.STEEL_FINISHES)
 DEFECT_KINDS = ("shift", "diameter", "missing", "tie")  # what model/defects.py injects and records
 MAX_BARS = 10_000
 MAX_EXTENT_M = 100.0
@@ -122,15 +123,16 @@ def normalize(spec: dict) -> dict:
             marker.setdefault("type", "apriltag")
             marker.setdefault("family", "36h11")
             marker.setdefault("yaw_deg", 0.0)
+    finish = out["appearance"].get("finish") if isinstance(out["appearance"], dict) else None
     bars = out.get("bars")
     if isinstance(bars, list):
         for bar in bars:
             if isinstance(bar, dict):
-                _normalize_bar(bar, seed)
+                _normalize_bar(bar, seed, finish if finish in appearance.STEEL_FINISHES else appearance.DEFAULT_FINISH)
     return out
 
 
-def _normalize_bar(bar: dict, seed: int) -> None:
+def _normalize_bar(bar: dict, seed: int, finish: str) -> None:
     size = rebar_tables.bar_size(bar.get("designation")) if isinstance(bar.get("designation"), str) else None
     if "diameter_mm" not in bar and size:
         bar["diameter_mm"] = size.diameter_mm
@@ -145,7 +147,7 @@ def _normalize_bar(bar: dict, seed: int) -> None:
                 for key, value in default_ribs(bar.get("designation", ""), float(d), rib_type).items():
                     ribs.setdefault(key, value)
     if isinstance(bar.get("id"), int):
-        bar.setdefault("appearance", appearance.random_bar_appearance(seed, bar["id"]))
+        bar.setdefault("appearance", appearance.random_bar_appearance(seed, bar["id"], finish))
 
 
 # ---------------------------------------------------------------- validation
@@ -207,6 +209,9 @@ def _check_section_types(spec: dict, errs: list[str]) -> None:
     if isinstance(geometry, dict):
         _choice(geometry.get("level_of_detail"), "geometry.level_of_detail", LOD_LEVELS, errs)
         _number(geometry.get("target_gsd_mm"), "geometry.target_gsd_mm", 0.0, 100.0, errs, low_open=True)
+    look = spec.get("appearance")
+    if isinstance(look, dict):
+        _choice(look.get("finish", appearance.DEFAULT_FINISH), "appearance.finish", STEEL_FINISHES, errs)
     ground = spec.get("ground")
     if isinstance(ground, dict):
         _choice(ground.get("type"), "ground.type", GROUND_TYPES, errs)

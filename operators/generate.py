@@ -41,7 +41,7 @@ def settings_to_spec(settings) -> dict:
         settings.layout, settings.seed, overrides, level_of_detail=settings.level_of_detail,
         target_gsd_mm=settings.target_gsd_mm, hdri_files=hdris,
         ground_type=None if settings.ground == "SEED" else settings.ground,
-        lighting_type={"SEED": None, "HDRI": "hdri", "SKY": "sky"}[settings.lighting])
+        lighting_type={"SEED": None, "HDRI": "hdri", "SKY": "sky"}[settings.lighting], steel_finish=settings.steel)
 
 
 def edited_generated_bars() -> list:

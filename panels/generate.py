@@ -4,7 +4,7 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
 from ..model import layouts, rebar_tables
-from ..model.spec import DEFAULT_GSD_MM, GROUND_TYPES, LOD_LEVELS
+from ..model.spec import DEFAULT_GSD_MM, GROUND_TYPES, LOD_LEVELS, STEEL_FINISHES
 from ..operators.generate import LAYOUT_SETTINGS
 from .base import RebarPanel, StageSettings, draw_props
 
@@ -13,6 +13,11 @@ _LOD_HELP = {
     "plain": "Nominal cylinders only: the cheapest",
     "coarse": "Ribs with few segments",
     "full": "Ribs with fine segments: the most vertices",
+}
+_STEEL_HELP = {
+    "mixed": "Mill scale, some of it rusting, drawn bar by bar",
+    "rusty": "Oxide over most of each bar: matte",
+    "bright": "Fresh, shiny steel: it mirrors the sky, which photogrammetry places inside the bar",
 }
 _DESIGNATIONS = [(d, d, f"{rebar_tables.BAR_SIZES[d].standard}, {rebar_tables.BAR_SIZES[d].diameter_mm} mm")
                  for d in rebar_tables.DESIGNATIONS]
@@ -49,6 +54,7 @@ class RebarSynthGenerateSettings(StageSettings, bpy.types.PropertyGroup):
     lighting: EnumProperty(name="Lighting", items=[("SEED", "From Seed", ""), ("HDRI", "HDRI Folder", ""),
                                                    ("SKY", "Sky and Sun", "")], default="SEED")
     hdri_dir: StringProperty(name="HDRI Folder", subtype="DIR_PATH")
+    steel: EnumProperty(name="Steel", items=[(f, f.title(), _STEEL_HELP[f]) for f in STEEL_FINISHES], default="mixed")
 
 
 class VIEW3D_PT_rebar_synth_generate(RebarPanel, stage="generate"):
@@ -63,7 +69,8 @@ class VIEW3D_PT_rebar_synth_generate(RebarPanel, stage="generate"):
             params = layout.column()
             params.enabled = not settings.params_from_seed
             draw_props(params, settings, LAYOUT_SETTINGS[settings.layout])
-            look = ("ground", "lighting", "hdri_dir") if settings.lighting == "HDRI" else ("ground", "lighting")
+            look = ("steel", "ground", "lighting", "hdri_dir") if settings.lighting == "HDRI" else (
+                "steel", "ground", "lighting")
             draw_props(layout, settings, look, heading="Look")
         draw_props(layout, settings, ("level_of_detail", "target_gsd_mm"), heading="Detail")
         layout.operator("rebar_synth.generate_scene", icon="MOD_LATTICE")

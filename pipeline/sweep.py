@@ -30,6 +30,8 @@ FACTORS = {
     "spacing": (lambda v: ["--param", f"spacing_x_m={v}", "--param", f"spacing_y_m={v}"], "0.05,0.1,0.15,0.2,0.25"),
     "diameter": (lambda v: ["--param", f"designation_x={v}", "--param", f"designation_y={v}"], "D10,D16,D22,D32"),
     "ground": (lambda v: ["--ground", v], "none,soil,concrete,plywood"),
+    "steel": (lambda v: ["--steel", v], "rusty,mixed,bright"),
+    "lighting": (lambda v: ["--lighting", v], "hdri,sky"),
 }
 COLUMNS = ("factor", "value", "seed", "status", "reason", "usable", "usable_failures", "registration_ratio",
            "camera_rmse_mm", "accuracy_median_mm", "accuracy_p95_mm", "completeness", "completeness_bars", "f_score",

@@ -71,6 +71,8 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
     (["generate", "--layout", "slab", "--seed", "-1"], "--seed"),
     (["generate", "--layout", "slab", "--gsd-mm", "0"], "geometry.target_gsd_mm"),
     (["generate", "--spec", "missing.json"], "spec: no such file"),
+    (["generate", "--layout", "slab", "--steel", "chrome"], "argument --steel: invalid choice: 'chrome'"),
+    (["generate", "--spec", "s.json", "--steel", "rusty"], "--steel: 'rusty' applies to --layout"),
     (["generate", "--layout", "slab", "--hdri-dir", "no/such/folder"], "--hdri-dir"),
     (["generate", "--layout", "slab"], "arguments: the following arguments are required: --out"),
     (["frobnicate"], "arguments: argument command"),

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from rebar_synth.model import layouts, spec as spec_mod
+from rebar_synth.model import appearance, layouts, spec as spec_mod
 from rebar_synth.model.bar_geometry import fillets
 from rebar_synth.common.errors import UserError
 
@@ -33,6 +33,23 @@ def test_a_written_spec_replays_to_itself():
     import json
 
     assert spec_mod.dumps(spec_mod.check(json.loads(spec_mod.dumps(spec)))) == spec_mod.dumps(spec)
+
+
+def test_the_steel_finish_draws_each_bars_look_from_its_ranges_and_mixed_is_the_seeds_own():
+    looks = {finish: [b["appearance"] for b in layouts.make_spec("slab", 4, steel_finish=finish)["bars"]]
+             for finish in spec_mod.STEEL_FINISHES}
+    assert looks["mixed"] == [b["appearance"] for b in layouts.make_spec("slab", 4)["bars"]]
+    for finish, looks_of in looks.items():
+        (metallic_low, metallic_high), (rough_low, rough_high), _ = appearance.STEEL_FINISHES[finish]
+        assert all(metallic_low <= a["metallic"] <= metallic_high and rough_low <= a["roughness"] <= rough_high
+                   for a in looks_of), finish
+    assert max(a["metallic"] for a in looks["rusty"]) < min(a["metallic"] for a in looks["bright"])
+    # a spec that names its finish replays to the same bars, and an unknown one is refused by name
+    rusty = layouts.make_spec("slab", 4, steel_finish="rusty")
+    bare = {**rusty, "bars": [{k: v for k, v in b.items() if k != "appearance"} for b in rusty["bars"]]}
+    assert spec_mod.check(bare)["bars"] == rusty["bars"]
+    with pytest.raises(UserError, match=r"^appearance\.finish: 'chrome' is not allowed; allowed: mixed, rusty, bright"):
+        spec_mod.check({**rusty, "appearance": {**rusty["appearance"], "finish": "chrome"}})
 
 
 def test_slab_defaults_follow_the_synthetic_data_paper():
