@@ -193,7 +193,9 @@ def sweep_finding(table: list[dict]) -> str:
         sentences.append(f"at {', '.join(none_made)} no run made a cloud: the sample holds the capture and the "
                          "reason, no points, and `sample` exits 3")
     for key, what, fmt in (("accuracy_median_mm", "median accuracy", "{:.2f} mm"),
-                           ("completeness_bars", "bar completeness", "{:.1%}"), ("fattened_share", "fattening", "{:.1%}")):
+                           ("completeness_bars", "bar completeness", "{:.1%}"), ("fattened_share", "fattening", "{:.1%}"),
+                           ("fattened_in_steel_share", "the fattening inside the steel", "{:.1%}"),
+                           ("rebar_median_mm", "rebar to bar", "{:.2f} mm")):
         ends = _extremes(table, key)
         if ends and ends[0][key] == ends[1][key]:
             sentences.append(f"{what} of the reconstructed runs is {fmt.format(ends[0][key])} at every value")
@@ -206,16 +208,26 @@ def sweep_finding(table: list[dict]) -> str:
 
 def sweep_table(factor: str, table: list[dict]) -> list[str]:
     lines = [f"### {factor}", "", f"![{factor}](benchmarks/sweep_{factor}.png)", "",
-             "| value | usable | reconstructed | median accuracy mm | completeness | bar completeness | fattened | "
-             "camera RMSE mm | worst seed: bar completeness | why not usable |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| value | usable | reconstructed | median accuracy mm | completeness | bar completeness | "
+             "fattened (in air / in steel) | rebar to bar mm | camera RMSE mm | worst seed: bar completeness | "
+             "why not usable |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for line in table:
         lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
                      f"{line['reconstructed']} of {line['runs']} | {_cell(line['accuracy_median_mm'])} | "
                      f"{_cell(line['completeness'], '{:.1%}')} | {_cell(line['completeness_bars'], '{:.1%}')} | "
-                     f"{_cell(line.get('fattened_share'), '{:.1%}')} | "
+                     f"{_fattened_cell(line)} | {_cell(line.get('rebar_median_mm'))} | "
                      f"{_cell(line['camera_rmse_mm'])} | {_worst_cell(line.get('worst'))} | "
                      f"{'; '.join(line['reasons']) or '-'} |")
     return lines + ["", f"Finding: {sweep_finding(table)}.", ""]
+
+
+def _fattened_cell(line: dict) -> str:
+    """The fattened share, split where the runs measured the split (rows older than it have none)."""
+    whole = _cell(line.get("fattened_share"), "{:.1%}")
+    if line.get("fattened_in_air_share") is None:
+        return whole
+    return (f"{whole} ({_cell(line['fattened_in_air_share'], '{:.1%}')} / "
+            f"{_cell(line['fattened_in_steel_share'], '{:.1%}')})")
 
 
 def _worst_cell(run: dict | None) -> str:

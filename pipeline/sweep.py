@@ -35,7 +35,8 @@ FACTORS = {
 }
 COLUMNS = ("factor", "value", "seed", "status", "reason", "usable", "usable_failures", "registration_ratio",
            "camera_rmse_mm", "accuracy_median_mm", "accuracy_p95_mm", "completeness", "completeness_bars", "f_score",
-           "fattened_share", "rebar_median_mm", "points", "total_seconds")
+           "fattened_share", "fattened_in_air_share", "fattened_in_steel_share", "rebar_median_mm", "points",
+           "total_seconds")
 
 
 def run_sweep(out: Path, factor: str, values: list[str], seeds: int, first_seed: int, sample_args: list[str],
@@ -74,6 +75,8 @@ def _row(factor: str, value: str, seed: int, metrics: dict | str) -> dict:
         "accuracy_median_mm": quality.get("accuracy_median_mm"), "accuracy_p95_mm": quality.get("accuracy_p95_mm"),
         "completeness": quality.get("completeness"), "completeness_bars": quality.get("completeness_bars"),
         "f_score": quality.get("f_score"), "fattened_share": quality.get("fattened_share"),
+        "fattened_in_air_share": quality.get("fattened_in_air_share"),
+        "fattened_in_steel_share": quality.get("fattened_in_steel_share"),
         "rebar_median_mm": quality.get("rebar_median_mm"), "points": metrics.get("points"),
         "total_seconds": metrics.get("total_seconds")}
 
@@ -100,7 +103,8 @@ def summary(values: list[str], rows: list[dict]) -> list[dict]:
                     "accuracy_median_mm": _mean(reconstructed, "accuracy_median_mm"),
                     "completeness": _mean(reconstructed, "completeness"),
                     "completeness_bars": _mean(reconstructed, "completeness_bars"),
-                    "fattened_share": _mean(reconstructed, "fattened_share"),
+                    **{key: _mean(reconstructed, key) for key in ("fattened_share", "fattened_in_air_share",
+                                                                   "fattened_in_steel_share", "rebar_median_mm")},
                     "camera_rmse_mm": _mean(reconstructed, "camera_rmse_mm"), "worst": _worst(mine),
                     "reasons": reasons})
     return out

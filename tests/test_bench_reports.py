@@ -279,6 +279,20 @@ def test_the_sweep_table_prints_usable_and_reconstructed(depth_metrics):
     assert any(line.startswith("| 4 | 0% of 2 | 2 of 2 | 1.30 |") for line in lines)
 
 
+def test_the_sweep_table_splits_fattening_and_gives_the_rebar_to_bar_median(depth_metrics):
+    rows = sweep_rows(depth_metrics, {"rusty": 0.4, "bright": 0.4}, {"rusty": True, "bright": True})
+    for row, steel, rebar in zip(rows, (0.10, 0.12, 0.30, 0.34), (0.8, 1.0, 1.4, 1.6)):
+        row.update(fattened_share=steel + 0.05, fattened_in_air_share=0.05, fattened_in_steel_share=steel,
+                   rebar_median_mm=rebar)
+    table = summary(["rusty", "bright"], rows)
+    text = "\n".join(photogrammetry.sweep_table("steel", table))
+    assert "| 16.0% (5.0% / 11.0%) | 0.90 |" in text and "| 37.0% (5.0% / 32.0%) | 1.50 |" in text
+    assert "the fattening inside the steel of the reconstructed runs ranges from 11.0% (rusty) to 32.0% (bright)" in text
+    rows_before_the_split = sweep_rows(depth_metrics, {"4": 0.4}, {"4": True})
+    before = "\n".join(photogrammetry.sweep_table("views", summary(["4"], rows_before_the_split)))
+    assert "| 18.1% | 0.91 |" in before, before
+
+
 def test_the_sweep_table_names_the_worst_seed_and_a_run_without_a_cloud_is_worst(depth_metrics):
     rows = sweep_rows(depth_metrics, {"4": 0.4}, {"4": True}, bars={"4": 0.8})
     rows[1]["completeness_bars"] = 0.61
