@@ -124,11 +124,13 @@ def normalize(spec: dict) -> dict:
             marker.setdefault("family", "36h11")
             marker.setdefault("yaw_deg", 0.0)
     finish = out["appearance"].get("finish") if isinstance(out["appearance"], dict) else None
+    if not (isinstance(finish, str) and finish in appearance.STEEL_FINISHES):
+        finish = appearance.DEFAULT_FINISH  # a wrong one is reported by ``problems``
     bars = out.get("bars")
     if isinstance(bars, list):
         for bar in bars:
             if isinstance(bar, dict):
-                _normalize_bar(bar, seed, finish if finish in appearance.STEEL_FINISHES else appearance.DEFAULT_FINISH)
+                _normalize_bar(bar, seed, finish)
     return out
 
 

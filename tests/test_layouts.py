@@ -50,6 +50,8 @@ def test_the_steel_finish_draws_each_bars_look_from_its_ranges_and_mixed_is_the_
     assert spec_mod.check(bare)["bars"] == rusty["bars"]
     with pytest.raises(UserError, match=r"^appearance\.finish: 'chrome' is not allowed; allowed: mixed, rusty, bright"):
         spec_mod.check({**rusty, "appearance": {**rusty["appearance"], "finish": "chrome"}})
+    with pytest.raises(UserError, match=r"^appearance\.finish: \['rusty'\] is not allowed"):
+        spec_mod.check({**bare, "appearance": {**rusty["appearance"], "finish": ["rusty"]}})
 
 
 def test_slab_defaults_follow_the_synthetic_data_paper():
