@@ -37,7 +37,8 @@ SWEEP_MAT_M = 0.45  # the spacing rows keep the mat this wide: the bar count fol
 # render samples; `bench --suite front` charts pixels, samples and views against time.  The scene's own
 # 640x480 is the diameter rows'.
 SWEEPS = {"diameter": "D10,D16,D32", "resolution": "320x240,480x360", "spacing": "0.05,0.15,0.25",
-          "distance": "0.4,1.0", "ground": "none,soil,concrete,plywood", "steel": "rusty,mixed,bright"}
+          "distance": "0.4,1.0", "ground": "none,soil,concrete,plywood", "steel": "rusty,mixed,bright",
+          "lighting": "hdri,sky"}
 SWEEP_SEEDS = 2
 SWEEP_FIRST_SEED = 30  # seeds no setting was chosen on
 STAGES = ("features", "matching", "mapping", "alignment", "dense", "fusion")
