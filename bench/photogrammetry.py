@@ -216,19 +216,10 @@ def sweep_table(factor: str, table: list[dict]) -> list[str]:
         lines.append(f"| {line['value']} | {line['success_rate']:.0%} of {line['runs']} | "
                      f"{line['reconstructed']} of {line['runs']} | {_cell(line['accuracy_median_mm'])} | "
                      f"{_cell(line['completeness'], '{:.1%}')} | {_cell(line['completeness_bars'], '{:.1%}')} | "
-                     f"{_fattened_cell(line)} | {_cell(line.get('rebar_median_mm'))} | "
+                     f"{_fattened_text(line)} | {_cell(line.get('rebar_median_mm'))} | "
                      f"{_cell(line['camera_rmse_mm'])} | {_worst_cell(line.get('worst'))} | "
                      f"{'; '.join(line['reasons']) or '-'} |")
     return lines + ["", f"Finding: {sweep_finding(table)}.", ""]
-
-
-def _fattened_cell(line: dict) -> str:
-    """The fattened share, split where the runs measured the split (rows older than it have none)."""
-    whole = _cell(line.get("fattened_share"), "{:.1%}")
-    if line.get("fattened_in_air_share") is None:
-        return whole
-    return (f"{whole} ({_cell(line['fattened_in_air_share'], '{:.1%}')} / "
-            f"{_cell(line['fattened_in_steel_share'], '{:.1%}')})")
 
 
 def _worst_cell(run: dict | None) -> str:

@@ -199,9 +199,6 @@ def make_spec(layout: str, seed: int, overrides: dict | None = None, *, level_of
     if lighting_type is not None and lighting_type not in spec_mod.LIGHTING_TYPES:
         raise UserError(f"{lighting_type!r} is not allowed; allowed: {', '.join(spec_mod.LIGHTING_TYPES)}",
                         field="lighting.type")
-    if steel_finish not in spec_mod.STEEL_FINISHES:
-        raise UserError(f"{steel_finish!r} is not allowed; allowed: {', '.join(spec_mod.STEEL_FINISHES)}",
-                        field="appearance.finish")
     params = resolve_params(layout, seed, overrides)
     bars = _BUILD[layout](params, stream(seed, "layout", 1))
     for i, bar in enumerate(bars, start=1):
