@@ -6,7 +6,8 @@
 4. line instances: in each group DBSCAN on the offset across the direction separates parallel
    bars, gaps along it separate collinear ones, and where a cross-section is twice a bar wide the
    bar's own circle takes its points and leaves the lap splice beside it;
-5. bends: line instances whose axes meet at an angle near their ends are one bar (ties, chairs);
+5. bends: line instances whose axes meet at an angle near their ends are one bar (ties, chairs),
+   and so are pieces overlapping along one axis;
 6. the rest (contacts, crossings, bends) goes to the line whose fitted cylinder it lies on, or
    else takes its nearest labelled neighbour's instance; clusters too small to be a bar, and
    points far from every line, are outliers (instance 0).
@@ -45,9 +46,11 @@ class SegmentOptions:
     ground_min_fill: float = 0.5  # share of the plane's footprint its inliers fill (a bar layer: ~0.1)
     splice_window_m: float = 0.05
     splice_width_ratio: float = 1.5  # cross-section this much wider than the narrowest ones: two bars
+    splice_touch: float = 0.9  # a splice's centre lies at least this share of the two radii off the bar's
     join_angle_deg: float = 25.0
     join_axis_gap_m: float = 0.006  # crossing bars' axes are at least two radii apart; a bend's meet
     join_end_gap_m: float = 0.15  # from a line's end to where it meets the next: the bend's tangent length
+    collinear_angle_deg: float = 5.0
     cylinder_band_m: float = 0.002  # a left point within this of a line's fitted cylinder is that line's
     assign_radius_m: float = 0.006
     assign_reach_m: float = 0.04  # how far labels grow into what the lines left: past a crossing's ball
@@ -92,7 +95,7 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
     line_like = tubularity >= options.min_tubularity
     lines = _line_instances(rep, candidates[line_like], directions[line_like], options)
     laps.lap("lines")
-    _join_bends(lines, options)
+    _join_lines(rep, lines, options)
     laps.lap("bends")
     voxel_line = np.zeros(len(rep), np.int32)
     for line in lines:
@@ -289,7 +292,16 @@ def _split_splice(rep, piece, direction, options: SegmentOptions) -> list[np.nda
     splice = fit_circle_lsq(across[clearly_other])
     off_splice = np.abs(np.linalg.norm(across - splice.centre, axis=1) - splice.radius_m)
     is_splice = wide & (off_splice < off_bar)
+    if not _beside(bar, splice, options):
+        return [piece]
     return [piece[~is_splice], piece[is_splice]]
+
+
+def _beside(bar, splice, options: SegmentOptions) -> bool:
+    """A lap splice is a second bar tied against the first, so their circles' centres lie the sum of the
+    radii apart.  A fattened skirt or a noisy stretch of one photogrammetric bar also widens its section,
+    but the circle fitted there overlaps the bar's."""
+    return bool(np.linalg.norm(splice.centre - bar.centre) >= options.splice_touch * (bar.radius_m + splice.radius_m))
 
 
 def _width(points2d: np.ndarray) -> float:
@@ -309,25 +321,40 @@ def _line(line_id: int, rep, voxels) -> LineInstance:
 
 # ---------------------------------------------------------------- bends
 
-def _join_bends(lines: list[LineInstance], options: SegmentOptions) -> None:
-    """Union of line instances that meet at an angle near their ends; sets ``line.bar``."""
+def _join_lines(rep, lines: list[LineInstance], options: SegmentOptions) -> None:
+    """Union of the line instances that are one bar; sets ``line.bar``.  Lines meet at an angle near
+    their ends at a bend; pieces that overlap along one axis are one bar that a fattened skirt or a
+    noisy stretch split across."""
     n = len(lines)
-    cos = np.cos(np.radians(options.join_angle_deg))
-    rows, cols = [], []
-    for i in range(n):
-        for j in range(i + 1, n):
-            a, b = lines[i], lines[j]
-            if abs(a.direction @ b.direction) > cos:
-                continue
-            pa, pb = _closest_points(a, b)
-            if (np.linalg.norm(pa - pb) < options.join_axis_gap_m
-                    and _near_end(a, pa, options.join_end_gap_m) and _near_end(b, pb, options.join_end_gap_m)):
-                rows.append(i)
-                cols.append(j)
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)
+             if _bend(lines[i], lines[j], options) or _collinear(rep, lines[i], lines[j], options)]
+    rows, cols = (list(side) for side in zip(*pairs)) if pairs else ([], [])
     graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     _, component = connected_components(graph, directed=False)
     for line, bar in zip(lines, component):
         line.bar = int(bar) + 1
+
+
+def _bend(a: LineInstance, b: LineInstance, options: SegmentOptions) -> bool:
+    if abs(a.direction @ b.direction) > np.cos(np.radians(options.join_angle_deg)):
+        return False
+    pa, pb = _closest_points(a, b)
+    return bool(np.linalg.norm(pa - pb) < options.join_axis_gap_m
+                and _near_end(a, pa, options.join_end_gap_m) and _near_end(b, pb, options.join_end_gap_m))
+
+
+def _collinear(rep, a: LineInstance, b: LineInstance, options: SegmentOptions) -> bool:
+    """The shorter line's points lie about the longer one's axis, and the two overlap along it.  Pieces
+    one after the other along an axis are left apart: a row of chairs is that too.  A lap splice lies
+    two radii off its bar: apart."""
+    if abs(a.direction @ b.direction) < np.cos(np.radians(options.collinear_angle_deg)):
+        return False
+    short, long = sorted((a, b), key=lambda line: np.ptp(line.extent))
+    offsets = rep[short.voxels] - long.origin
+    along = offsets @ long.direction
+    across = np.linalg.norm(offsets - np.outer(along, long.direction), axis=1)
+    gap = max(along.min() - long.extent[1], long.extent[0] - along.max())
+    return bool(np.median(across) < options.join_axis_gap_m and gap < 0)
 
 
 def _closest_points(a: LineInstance, b: LineInstance) -> tuple[np.ndarray, np.ndarray]:
