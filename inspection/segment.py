@@ -290,10 +290,10 @@ def _split_splice(rep, piece, direction, options: SegmentOptions) -> list[np.nda
     if clearly_other.sum() < 10:
         return [piece]
     splice = fit_circle_lsq(across[clearly_other])
-    off_splice = np.abs(np.linalg.norm(across - splice.centre, axis=1) - splice.radius_m)
-    is_splice = wide & (off_splice < off_bar)
     if not _beside(bar, splice, options):
         return [piece]
+    off_splice = np.abs(np.linalg.norm(across - splice.centre, axis=1) - splice.radius_m)
+    is_splice = wide & (off_splice < off_bar)
     return [piece[~is_splice], piece[is_splice]]
 
 
@@ -326,8 +326,10 @@ def _join_lines(rep, lines: list[LineInstance], options: SegmentOptions) -> None
     their ends at a bend; pieces that overlap along one axis are one bar that a fattened skirt or a
     noisy stretch split across."""
     n = len(lines)
+    points = [rep[line.voxels] for line in lines]  # once, not once a pair
     pairs = [(i, j) for i in range(n) for j in range(i + 1, n)
-             if _bend(lines[i], lines[j], options) or _collinear(rep, lines[i], lines[j], options)]
+             if _bend(lines[i], lines[j], options)
+             or _collinear((lines[i], points[i]), (lines[j], points[j]), options)]
     rows, cols = (list(side) for side in zip(*pairs)) if pairs else ([], [])
     graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
     _, component = connected_components(graph, directed=False)
@@ -343,18 +345,20 @@ def _bend(a: LineInstance, b: LineInstance, options: SegmentOptions) -> bool:
                 and _near_end(a, pa, options.join_end_gap_m) and _near_end(b, pb, options.join_end_gap_m))
 
 
-def _collinear(rep, a: LineInstance, b: LineInstance, options: SegmentOptions) -> bool:
+def _collinear(a: tuple[LineInstance, np.ndarray], b: tuple[LineInstance, np.ndarray],
+               options: SegmentOptions) -> bool:
     """The shorter line's points lie about the longer one's axis, and the two overlap along it.  Pieces
     one after the other along an axis are left apart: a row of chairs is that too.  A lap splice lies
-    two radii off its bar: apart."""
-    if abs(a.direction @ b.direction) < np.cos(np.radians(options.collinear_angle_deg)):
+    two radii off its bar: apart.  ``a`` and ``b``: each line with its points."""
+    if abs(a[0].direction @ b[0].direction) < np.cos(np.radians(options.collinear_angle_deg)):
         return False
-    short, long = sorted((a, b), key=lambda line: np.ptp(line.extent))
-    offsets = rep[short.voxels] - long.origin
+    (_, short_points), (long, _) = sorted((a, b), key=lambda pair: np.ptp(pair[0].extent))
+    offsets = short_points - long.origin
     along = offsets @ long.direction
+    if max(along.min() - long.extent[1], long.extent[0] - along.max()) >= 0:  # no overlap along the axis
+        return False
     across = np.linalg.norm(offsets - np.outer(along, long.direction), axis=1)
-    gap = max(along.min() - long.extent[1], long.extent[0] - along.max())
-    return bool(np.median(across) < options.join_axis_gap_m and gap < 0)
+    return bool(np.median(across) < options.join_axis_gap_m)
 
 
 def _closest_points(a: LineInstance, b: LineInstance) -> tuple[np.ndarray, np.ndarray]:
