@@ -4,8 +4,9 @@
 2. axis direction per point: the direction the surface normals around it all lie across;
 3. direction groups: the dominant directions, found greedily;
 4. line instances: in each group DBSCAN on the offset across the direction separates parallel
-   bars, gaps along it separate collinear ones, and where a cross-section is twice a bar wide the
-   bar's own circle takes its points and leaves the lap splice beside it;
+   bars (again across a cluster's own axis where the group's leans), gaps along it separate
+   collinear ones, and where a cross-section is twice a bar wide the bar's own circle takes its
+   points and leaves the lap splice beside it; a later group leaves the points on earlier lines;
 5. bends: line instances whose axes meet at an angle near their ends are one bar (ties, chairs),
    and so are pieces overlapping along one axis;
 6. the rest (contacts, crossings, bends) goes to the line whose fitted cylinder it lies on, or
@@ -40,6 +41,8 @@ class SegmentOptions:
     min_tubularity: float = 0.7  # measured on depth slabs: 0.8 leaves far, noisy thin bars out; 0.6 joins crossings
     group_angle_deg: float = 12.0
     offset_eps_m: float = 0.006  # DBSCAN radius across the direction: under the clearance of bars
+    skip_found_lines: bool = True  # a later direction group leaves the points on earlier groups' lines
+    own_axis_rounds: int = 2  # times a cluster is split again across its own axis (0: the group's axis only)
     along_gap_m: float = 0.10  # a hole this long along a line starts another bar
     min_points: int = 60  # voxels: a smaller cluster is an outlier
     ground_tolerance_m: float = 0.004
@@ -232,20 +235,78 @@ def _direction_groups(directions: np.ndarray, angle_deg: float, min_points: int,
 # ---------------------------------------------------------------- line instances
 
 def _line_instances(rep, voxels, directions, options: SegmentOptions) -> list[LineInstance]:
+    """Line instances of each direction group, most supported first.  A group's points that lie on a
+    line an earlier group found are left to that line: on photogrammetric bars a share of the
+    points' directions lean some 15 degrees off their bar's, and as a group of their own they
+    strung pieces of several parallel bars into one oblique line."""
     lines: list[LineInstance] = []
+    found: list[_Cylinder] = []
     for direction, members in _direction_groups(directions, options.group_angle_deg, options.min_points,
                                                 options.seed):
         group = voxels[members]
+        if options.skip_found_lines:
+            group = group[~_on_cylinders(rep[group], found, options.cylinder_band_m)]
+            if len(group) < options.min_points:
+                continue
+        first_new = len(lines)
         u, v = _perpendicular_basis(direction)
         across = np.column_stack([rep[group] @ u, rep[group] @ v])
         labels = DBSCAN(eps=options.offset_eps_m, min_samples=5).fit_predict(across)
         for label in np.unique(labels[labels >= 0]):
-            cluster = group[labels == label]
-            for piece in _split_along(rep, cluster, direction, options.along_gap_m):
-                for part in _split_splice(rep, piece, direction, options):
-                    if len(part) >= options.min_points:
-                        lines.append(_line(len(lines) + 1, rep, part))
+            for cluster, own in _parallel_bars(rep, group[labels == label], direction, options,
+                                               options.own_axis_rounds):
+                for piece in _split_along(rep, cluster, own, options.along_gap_m):
+                    for part in _split_splice(rep, piece, own, options):
+                        if len(part) >= options.min_points:
+                            lines.append(_line(len(lines) + 1, rep, part))
+        found += _cylinders(rep, lines[first_new:])
     return lines
+
+
+def _on_cylinders(points: np.ndarray, cylinders: list["_Cylinder"], band: float) -> np.ndarray:
+    """Which points lie on or inside one of the cylinders, within ``band`` of its surface."""
+    on = np.zeros(len(points), bool)
+    for cylinder in cylinders:
+        low, high = cylinder.box(band)
+        near = np.nonzero(np.all((points >= low) & (points <= high), axis=1))[0]
+        if len(near):
+            on[near[cylinder.depth(points[near]) > -band]] = True
+    return on
+
+
+def _parallel_bars(rep, cluster, direction, options: SegmentOptions, rounds: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(points, axis) of each bar in a cluster of parallel bars, split again across the cluster's own axis.
+
+    A direction group's axis is the mean of the points' normal-based directions, and on a
+    photogrammetric cloud those can lean together by a degree or more.  Projected along an axis a
+    degree off, a 1.5 m bar smears some 26 mm across, and bars 50 mm apart run into one cluster.
+    The axis of the cluster's own points (its longest spread) is the bars' common direction.
+    """
+    own = None if rounds <= 0 else _elongation_axis(rep[cluster], direction, options.group_angle_deg)
+    if own is None:
+        return [(cluster, direction)]
+    u, v = _perpendicular_basis(own)
+    labels = DBSCAN(eps=options.offset_eps_m, min_samples=5).fit_predict(
+        np.column_stack([rep[cluster] @ u, rep[cluster] @ v]))
+    parts = [cluster[labels == label] for label in np.unique(labels[labels >= 0])]
+    if len(parts) <= 1:  # one bar: its group's axis, since a lap splice along a stretch of it tilts its own
+        return [(cluster, direction)]
+    return [bar for part in parts for bar in _parallel_bars(rep, part, own, options, rounds - 1)]
+
+
+ELONGATION = 4.0  # longest spread over the next: a cluster this elongated has an axis to trust
+
+
+def _elongation_axis(points: np.ndarray, direction: np.ndarray, max_angle_deg: float) -> np.ndarray | None:
+    """The points' longest principal axis, signed like ``direction``, where they are elongated along
+    it and it lies within ``max_angle_deg`` of ``direction``; else None."""
+    if len(points) < 10:
+        return None
+    values, vectors = np.linalg.eigh(np.cov((points - points.mean(0)).T))
+    if values[-1] < ELONGATION ** 2 * max(values[-2], 1e-12):
+        return None
+    axis = vectors[:, -1] * np.sign(vectors[:, -1] @ direction or 1.0)
+    return axis if axis @ direction >= np.cos(np.radians(max_angle_deg)) else None
 
 
 def _perpendicular_basis(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -387,13 +448,22 @@ class _Cylinder:
     centre: np.ndarray  # in (u, v) from the line's origin
     radius: float
 
+    def _along_and_radial(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        offset = points - self.line.origin
+        radial = np.linalg.norm(np.column_stack([offset @ self.u, offset @ self.v]) - self.centre, axis=1)
+        return offset @ self.line.direction, radial
+
     def residual(self, points: np.ndarray) -> np.ndarray:
         """Distance to the cylinder's surface; inf beyond the line's ends."""
-        offset = points - self.line.origin
-        t = offset @ self.line.direction
-        radial = np.linalg.norm(np.column_stack([offset @ self.u, offset @ self.v]) - self.centre, axis=1)
+        t, radial = self._along_and_radial(points)
         within = (t > self.line.extent[0] - 0.002) & (t < self.line.extent[1] + 0.002)
         return np.where(within, np.abs(radial - self.radius), np.inf)
+
+    def depth(self, points: np.ndarray) -> np.ndarray:
+        """How far inside the cylinder each point lies (negative outside it, -inf beyond its ends)."""
+        t, radial = self._along_and_radial(points)
+        within = (t > self.line.extent[0]) & (t < self.line.extent[1])
+        return np.where(within, self.radius - radial, -np.inf)
 
     def box(self, margin: float) -> tuple[np.ndarray, np.ndarray]:
         ends = self.line.ends

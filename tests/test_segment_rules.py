@@ -75,3 +75,42 @@ def test_pieces_overlapping_along_one_axis_are_one_bar_and_pieces_end_to_end_are
     bars = _bars_after_join(along, overlapping, next_in_row, beside)
     assert bars[0] == bars[1]
     assert len({bars[0], bars[2], bars[3]}) == 3
+
+
+def _mat_of_three(rng, n=6000, r=0.0065, spacing=0.05):
+    """Three D13 bars along x, 1.5 m long and ``spacing`` apart: (points, bar of each point)."""
+    bars = [_bar(rng, 0.0, 1.5, k * spacing, r, n) for k in range(3)]
+    return np.vstack(bars), np.repeat(np.arange(3), n)
+
+
+def _turned(direction_deg, n):
+    angle = np.radians(direction_deg)
+    return np.tile([np.cos(angle), np.sin(angle), 0.0], (n, 1))
+
+
+def _bars_per_line(points, bar_of, directions, options=segment.SegmentOptions()):
+    lines = segment._line_instances(points, np.arange(len(points)), directions, options)
+    return sorted(tuple(np.unique(bar_of[line.voxels]).tolist()) for line in lines)
+
+
+def test_parallel_bars_whose_directions_all_lean_a_degree_are_split_across_their_own_axis():
+    """On photogrammetric bars the points' directions can all lean by a degree or more (1.5 on an
+    unseen slab seed).  Along that axis a 1.5 m bar smears 39 mm across, and bars 50 mm apart meet."""
+    points, bar_of = _mat_of_three(np.random.default_rng(2))
+    directions = _turned(1.5, len(points))
+    assert _bars_per_line(points, bar_of, directions) == [(0,), (1,), (2,)]
+    group_axis_only = segment.SegmentOptions(own_axis_rounds=0)
+    assert any(len(bars) > 1 for bars in _bars_per_line(points, bar_of, directions, group_axis_only))
+
+
+def test_points_leaning_off_their_bar_do_not_string_parallel_bars_into_an_oblique_line():
+    """A fifth of each bar's points lean 16 degrees off it, as a share did on that slab: as a direction
+    group of their own they made lines across several bars."""
+    rng = np.random.default_rng(3)
+    points, bar_of = _mat_of_three(rng)
+    directions = _turned(0.0, len(points))
+    leaning = rng.random(len(points)) < 0.2
+    directions[leaning] = _turned(16.0, leaning.sum())
+    assert _bars_per_line(points, bar_of, directions) == [(0,), (1,), (2,)]
+    no_skip = segment.SegmentOptions(skip_found_lines=False)
+    assert any(len(bars) > 1 for bars in _bars_per_line(points, bar_of, directions, no_skip))
