@@ -227,7 +227,8 @@ def _seeds_text(rows: list[dict]) -> str:
 def inspect_report(rows: list[dict]) -> str:
     lines = ["", "## Inspection: baseline segmenter, diameters and spacings against the truth", "",
              f"`sample --layout L --seed S --mode M` (column: `--param height_m=1.2`; depth: `--no-images`), seeds "
-             f"{_seeds_text(rows)} (none of them a seed the inspection's rules were chosen on), "
+             f"{_seeds_text(rows)} (no setting of the inspection was chosen on them; the segmenter's own-axis and "
+             "found-lines rules were made after reading how it failed on seed 23's sfm-mvs cloud), "
              "then `inspect` with the sample's own spec as the design (no defects: every spacing and diameter has "
              "a known true value). Diameter accuracy is at the bar level (majority of the Hough classes of the "
              "bar's lines) over the bars found; spacing errors over every measured design spacing. Segmentation: "

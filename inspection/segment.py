@@ -4,11 +4,12 @@
 2. axis direction per point: the direction the surface normals around it all lie across;
 3. direction groups: the dominant directions, found greedily;
 4. line instances: in each group DBSCAN on the offset across the direction separates parallel
-   bars (again across a cluster's own axis where the group's leans), gaps along it separate
-   collinear ones, and where a cross-section is twice a bar wide the bar's own circle takes its
-   points and leaves the lap splice beside it; a later group leaves the points on earlier lines;
-5. bends: line instances whose axes meet at an angle near their ends are one bar (ties, chairs),
-   and so are pieces overlapping along one axis;
+   bars (again across a cluster's own axis where the group's leans, and tighter where that finds
+   several bars), gaps along it separate collinear ones, and where a cross-section is twice a bar
+   wide the bar's own circle takes its points and leaves the lap splice beside it; a later group
+   leaves the points on earlier lines;
+5. bends: line instances whose axes meet at an angle near their ends (within a dozen radii) are
+   one bar (ties, chairs), and so are pieces overlapping along one axis;
 6. the rest (contacts, crossings, bends) goes to the line whose fitted cylinder it lies on, or
    else takes its nearest labelled neighbour's instance; clusters too small to be a bar, and
    points far from every line, are outliers (instance 0).
@@ -42,6 +43,11 @@ class SegmentOptions:
     group_angle_deg: float = 12.0
     offset_eps_m: float = 0.006  # DBSCAN radius across the direction: under the clearance of bars
     skip_found_lines: bool = True  # a later direction group leaves the points on earlier groups' lines
+    # a cluster is split again at this tighter radius (0: never) where that gives several pieces of
+    # at least apart_min_length_m: a bar and the chairs under it, joined at offset_eps_m by stray points
+    apart_eps_m: float = 0.003
+    apart_min_samples: int = 10  # twice DBSCAN's usual 5 at half the radius: stray points stay noise
+    apart_min_length_m: float = 0.1  # a chair's top is about twice this
     own_axis_rounds: int = 2  # times a cluster is split again across its own axis (0: the group's axis only)
     along_gap_m: float = 0.10  # a hole this long along a line starts another bar
     min_points: int = 60  # voxels: a smaller cluster is an outlier
@@ -53,6 +59,10 @@ class SegmentOptions:
     join_angle_deg: float = 25.0
     join_axis_gap_m: float = 0.006  # crossing bars' axes are at least two radii apart; a bend's meet
     join_end_gap_m: float = 0.15  # from a line's end to where it meets the next: the bend's tangent length
+    # ... and at most this many of the thinner line's radii (plus the axis ball, where a line's points
+    # stop being tubular): a 135-degree hook bent at ACI's smallest tie diameter (4 d inside) meets its
+    # leg 6 d = 12 radii from the corner, while a row of D10 chairs meets the next chair's leg 0.14 m on
+    bend_reach_radii: float = 12.0
     collinear_angle_deg: float = 5.0
     cylinder_band_m: float = 0.002  # a left point within this of a line's fitted cylinder is that line's
     assign_radius_m: float = 0.006
@@ -98,12 +108,12 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
     line_like = tubularity >= options.min_tubularity
     lines = _line_instances(rep, candidates[line_like], directions[line_like], options)
     laps.lap("lines")
-    _join_lines(rep, lines, options)
+    cylinders = _cylinders(rep, lines)
+    _join_lines(rep, lines, options, {c.line.id: c.radius for c in cylinders})
     laps.lap("bends")
     voxel_line = np.zeros(len(rep), np.int32)
     for line in lines:
         voxel_line[line.voxels] = line.id
-    cylinders = _cylinders(rep, lines)
     voxel_line = _claim_by_cylinder(rep, voxel_line, candidates, cylinders, options.cylinder_band_m)
     voxel_line = _assign_rest(rep, voxel_line, candidates, options.assign_radius_m, options.assign_reach_m)
     voxel_bar, renumbered = _drop_small(_bars_of(voxel_line, lines), options.min_points)
@@ -289,9 +299,24 @@ def _parallel_bars(rep, cluster, direction, options: SegmentOptions, rounds: int
     labels = DBSCAN(eps=options.offset_eps_m, min_samples=5).fit_predict(
         np.column_stack([rep[cluster] @ u, rep[cluster] @ v]))
     parts = [cluster[labels == label] for label in np.unique(labels[labels >= 0])]
+    if len(parts) <= 1 and options.apart_eps_m > 0:
+        parts = _apart(rep, cluster, own, options)
     if len(parts) <= 1:  # one bar: its group's axis, since a lap splice along a stretch of it tilts its own
         return [(cluster, direction)]
     return [bar for part in parts for bar in _parallel_bars(rep, part, own, options, rounds - 1)]
+
+
+def _apart(rep, cluster, axis, options: SegmentOptions) -> list[np.ndarray]:
+    """The cluster's bars where a tighter DBSCAN across ``axis`` finds several, each long enough to be
+    a bar; else the cluster whole.  A row of chairs under a bar, a few millimetres below its fattened
+    section, joins it at ``offset_eps_m``."""
+    u, v = _perpendicular_basis(axis)
+    labels = DBSCAN(eps=options.apart_eps_m, min_samples=options.apart_min_samples).fit_predict(
+        np.column_stack([rep[cluster] @ u, rep[cluster] @ v]))
+    parts = [cluster[labels == label] for label in np.unique(labels[labels >= 0])]
+    long_enough = [part for part in parts if len(part) >= options.min_points
+                   and np.ptp(rep[part] @ axis) >= options.apart_min_length_m]
+    return long_enough if len(long_enough) > 1 else [cluster]
 
 
 ELONGATION = 4.0  # longest spread over the next: a cluster this elongated has an axis to trust
@@ -382,14 +407,22 @@ def _line(line_id: int, rep, voxels) -> LineInstance:
 
 # ---------------------------------------------------------------- bends
 
-def _join_lines(rep, lines: list[LineInstance], options: SegmentOptions) -> None:
+def _join_lines(rep, lines: list[LineInstance], options: SegmentOptions, radii: dict[int, float] | None = None) -> None:
     """Union of the line instances that are one bar; sets ``line.bar``.  Lines meet at an angle near
     their ends at a bend; pieces that overlap along one axis are one bar that a fattened skirt or a
-    noisy stretch split across."""
+    noisy stretch split across.  ``radii``: each line's fitted radius, which bounds how far from its
+    end a bend can meet the next line (without them, ``join_end_gap_m``)."""
     n = len(lines)
     points = [rep[line.voxels] for line in lines]  # once, not once a pair
+
+    def reach(a: LineInstance, b: LineInstance) -> float:
+        if radii is None:
+            return options.join_end_gap_m
+        smaller = min(radii.get(a.id, np.inf), radii.get(b.id, np.inf))
+        return min(options.join_end_gap_m, options.bend_reach_radii * smaller + options.axis_ball_m)
+
     pairs = [(i, j) for i in range(n) for j in range(i + 1, n)
-             if _bend(lines[i], lines[j], options)
+             if _bend(lines[i], lines[j], options, reach(lines[i], lines[j]))
              or _collinear((lines[i], points[i]), (lines[j], points[j]), options)]
     rows, cols = (list(side) for side in zip(*pairs)) if pairs else ([], [])
     graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
@@ -398,12 +431,12 @@ def _join_lines(rep, lines: list[LineInstance], options: SegmentOptions) -> None
         line.bar = int(bar) + 1
 
 
-def _bend(a: LineInstance, b: LineInstance, options: SegmentOptions) -> bool:
+def _bend(a: LineInstance, b: LineInstance, options: SegmentOptions, end_gap: float) -> bool:
     if abs(a.direction @ b.direction) > np.cos(np.radians(options.join_angle_deg)):
         return False
     pa, pb = _closest_points(a, b)
     return bool(np.linalg.norm(pa - pb) < options.join_axis_gap_m
-                and _near_end(a, pa, options.join_end_gap_m) and _near_end(b, pb, options.join_end_gap_m))
+                and _near_end(a, pa, end_gap) and _near_end(b, pb, end_gap))
 
 
 def _collinear(a: tuple[LineInstance, np.ndarray], b: tuple[LineInstance, np.ndarray],

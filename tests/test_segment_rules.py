@@ -114,3 +114,45 @@ def test_points_leaning_off_their_bar_do_not_string_parallel_bars_into_an_obliqu
     assert _bars_per_line(points, bar_of, directions) == [(0,), (1,), (2,)]
     no_skip = segment.SegmentOptions(skip_found_lines=False)
     assert any(len(bars) > 1 for bars in _bars_per_line(points, bar_of, directions, no_skip))
+
+
+def test_a_row_of_chairs_under_a_bar_bridged_by_stray_points_is_told_apart():
+    """A row of D10 chairs runs under a D16 bar, 28 mm between their axes, the whole bar's length (so
+    no stretch of the bar is alone for the splice rule), and stray points at 4 mm steps in the gap join
+    the two at DBSCAN's 6 mm.  A tighter DBSCAN finds the two bars."""
+    rng = np.random.default_rng(4)
+    bar = _bar(rng, 0.0, 1.0, 0.0, 0.008, 6000, arc_deg=150.0, z=0.067)  # its fattened flanks reach down
+    chairs = _bar(rng, 0.0, 1.0, -0.018, 0.005, 3000, z=0.045)
+    gap_direction = np.array([-0.018, -0.022]) / np.hypot(0.018, 0.022)
+    steps = np.array([0.012, 0.016, 0.020])  # from the bar's axis: its surface is at 8 mm, the chair's at 23
+    stray = np.column_stack([rng.uniform(0.0, 1.0, 60), *(np.repeat(steps, 20) * gap_direction[:, None])])
+    stray[:, 2] += 0.067
+    points = np.vstack([bar, chairs, stray])
+    bar_of = np.repeat([0, 1, 2], [len(bar), len(chairs), len(stray)])
+    directions = _turned(0.0, len(points))
+    bars = [line for line in _bars_per_line(points, bar_of, directions) if line != (2,)]
+    assert bars == [(0,), (1,)] or bars == [(0, 2), (1,)] or bars == [(0,), (1, 2)], bars
+    one_eps = segment.SegmentOptions(apart_eps_m=0.0)
+    assert _bars_per_line(points, bar_of, directions, one_eps) == [(0, 1, 2)]
+
+
+def _chair(line_id, y0, z_top=0.045, r=0.005, length=0.238):
+    """A chair's two legs and its top as line pieces, each stopping short of its bends."""
+    return [_line(line_id, (0.0, y0, 0.0), (0.0, y0, z_top - 0.015)),
+            _line(line_id + 1, (0.0, y0 + 0.02, z_top), (0.0, y0 + length - 0.02, z_top)),
+            _line(line_id + 2, (0.0, y0 + length, z_top - 0.015), (0.0, y0 + length, 0.0))]
+
+
+def test_a_bend_meets_the_next_line_within_a_dozen_radii_so_a_row_of_chairs_stays_apart():
+    """Two D10 chairs in a row, 0.126 m apart: the first one's top meets the next one's leg 0.146 m past
+    its end, a real bend within 0.03 m."""
+    pieces = _chair(1, 0.0) + _chair(4, 0.364)
+    lines, points = zip(*pieces)
+    offset = np.cumsum([0] + [len(p) for p in points[:-1]])
+    for line, start in zip(lines, offset):
+        line.voxels = line.voxels + start
+    segment._join_lines(np.vstack(points), list(lines), segment.SegmentOptions(), {line.id: 0.005 for line in lines})
+    bars = [line.bar for line in lines]
+    assert bars[0] == bars[1] == bars[2] and bars[3] == bars[4] == bars[5] and bars[0] != bars[3], bars
+    segment._join_lines(np.vstack(points), list(lines), segment.SegmentOptions())  # the fixed 0.15 m reach
+    assert len({line.bar for line in lines}) == 1
