@@ -386,7 +386,7 @@ def test_the_inspection_table_names_each_rows_worst_seed(inspected):
     assert row.endswith(f"| AP50 {bad['segmentation']['ap50']:.1f} (seed 21); MAE 1.50 mm (seed 21); "
                         f"{designed - 2} of {designed} spacings (seed 21) |")
     assert f"| {good['segmentation']['ap50'] - 10:.1f} |" in row  # the AP50 column holds the mean
-    assert "seeds 20, 21 (none of them" in report
+    assert "seeds 20, 21 (no setting of the inspection was chosen on them" in report
 
 # ------------------------------------------------------------------ tradeoffs
 
