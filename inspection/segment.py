@@ -259,18 +259,21 @@ def _line_instances(rep, voxels, directions, options: SegmentOptions) -> list[Li
             if len(group) < options.min_points:
                 continue
         first_new = len(lines)
-        u, v = _perpendicular_basis(direction)
-        across = np.column_stack([rep[group] @ u, rep[group] @ v])
-        labels = DBSCAN(eps=options.offset_eps_m, min_samples=5).fit_predict(across)
-        for label in np.unique(labels[labels >= 0]):
-            for cluster, own in _parallel_bars(rep, group[labels == label], direction, options,
-                                               options.own_axis_rounds):
+        for across in _clusters_across(rep, group, direction, options.offset_eps_m):
+            for cluster, own in _parallel_bars(rep, across, direction, options, options.own_axis_rounds):
                 for piece in _split_along(rep, cluster, own, options.along_gap_m):
                     for part in _split_splice(rep, piece, own, options):
                         if len(part) >= options.min_points:
                             lines.append(_line(len(lines) + 1, rep, part))
         found += _cylinders(rep, lines[first_new:])
     return lines
+
+
+def _clusters_across(rep, voxels, axis, eps: float, min_samples: int = 5) -> list[np.ndarray]:
+    """The voxels' DBSCAN clusters on their offsets across ``axis`` (noise left out)."""
+    u, v = _perpendicular_basis(axis)
+    labels = DBSCAN(eps=eps, min_samples=min_samples).fit_predict(np.column_stack([rep[voxels] @ u, rep[voxels] @ v]))
+    return [voxels[labels == label] for label in np.unique(labels[labels >= 0])]
 
 
 def _on_cylinders(points: np.ndarray, cylinders: list["_Cylinder"], band: float) -> np.ndarray:
@@ -295,10 +298,7 @@ def _parallel_bars(rep, cluster, direction, options: SegmentOptions, rounds: int
     own = None if rounds <= 0 else _elongation_axis(rep[cluster], direction, options.group_angle_deg)
     if own is None:
         return [(cluster, direction)]
-    u, v = _perpendicular_basis(own)
-    labels = DBSCAN(eps=options.offset_eps_m, min_samples=5).fit_predict(
-        np.column_stack([rep[cluster] @ u, rep[cluster] @ v]))
-    parts = [cluster[labels == label] for label in np.unique(labels[labels >= 0])]
+    parts = _clusters_across(rep, cluster, own, options.offset_eps_m)
     if len(parts) <= 1 and options.apart_eps_m > 0:
         parts = _apart(rep, cluster, own, options)
     if len(parts) <= 1:  # one bar: its group's axis, since a lap splice along a stretch of it tilts its own
@@ -310,10 +310,7 @@ def _apart(rep, cluster, axis, options: SegmentOptions) -> list[np.ndarray]:
     """The cluster's bars where a tighter DBSCAN across ``axis`` finds several, each long enough to be
     a bar; else the cluster whole.  A row of chairs under a bar, a few millimetres below its fattened
     section, joins it at ``offset_eps_m``."""
-    u, v = _perpendicular_basis(axis)
-    labels = DBSCAN(eps=options.apart_eps_m, min_samples=options.apart_min_samples).fit_predict(
-        np.column_stack([rep[cluster] @ u, rep[cluster] @ v]))
-    parts = [cluster[labels == label] for label in np.unique(labels[labels >= 0])]
+    parts = _clusters_across(rep, cluster, axis, options.apart_eps_m, options.apart_min_samples)
     long_enough = [part for part in parts if len(part) >= options.min_points
                    and np.ptp(rep[part] @ axis) >= options.apart_min_length_m]
     return long_enough if len(long_enough) > 1 else [cluster]
