@@ -106,9 +106,8 @@ def segment(points: np.ndarray, options: SegmentOptions = SegmentOptions()) -> S
     directions, tubularity = _line_directions(rep[candidates], options)
     laps.lap("directions")
     line_like = tubularity >= options.min_tubularity
-    lines = _line_instances(rep, candidates[line_like], directions[line_like], options)
+    lines, cylinders = _line_instances(rep, candidates[line_like], directions[line_like], options)
     laps.lap("lines")
-    cylinders = _cylinders(rep, lines)
     _join_lines(rep, lines, options, {c.line.id: c.radius for c in cylinders})
     laps.lap("bends")
     voxel_line = np.zeros(len(rep), np.int32)
@@ -244,11 +243,11 @@ def _direction_groups(directions: np.ndarray, angle_deg: float, min_points: int,
 
 # ---------------------------------------------------------------- line instances
 
-def _line_instances(rep, voxels, directions, options: SegmentOptions) -> list[LineInstance]:
-    """Line instances of each direction group, most supported first.  A group's points that lie on a
-    line an earlier group found are left to that line: on photogrammetric bars a share of the
-    points' directions lean some 15 degrees off their bar's, and as a group of their own they
-    strung pieces of several parallel bars into one oblique line."""
+def _line_instances(rep, voxels, directions, options: SegmentOptions) -> tuple[list[LineInstance], list["_Cylinder"]]:
+    """Line instances of each direction group, most supported first, and their fitted cylinders.  A
+    group's points that lie on a line an earlier group found are left to that line: on photogrammetric
+    bars a share of the points' directions lean some 15 degrees off their bar's, and as a group of
+    their own they strung pieces of several parallel bars into one oblique line."""
     lines: list[LineInstance] = []
     found: list[_Cylinder] = []
     for direction, members in _direction_groups(directions, options.group_angle_deg, options.min_points,
@@ -266,7 +265,7 @@ def _line_instances(rep, voxels, directions, options: SegmentOptions) -> list[Li
                         if len(part) >= options.min_points:
                             lines.append(_line(len(lines) + 1, rep, part))
         found += _cylinders(rep, lines[first_new:])
-    return lines
+    return lines, found
 
 
 def _clusters_across(rep, voxels, axis, eps: float, min_samples: int = 5) -> list[np.ndarray]:

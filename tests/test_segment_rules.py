@@ -89,7 +89,7 @@ def _turned(direction_deg, n):
 
 
 def _bars_per_line(points, bar_of, directions, options=segment.SegmentOptions()):
-    lines = segment._line_instances(points, np.arange(len(points)), directions, options)
+    lines, _ = segment._line_instances(points, np.arange(len(points)), directions, options)
     return sorted(tuple(np.unique(bar_of[line.voxels]).tolist()) for line in lines)
 
 
