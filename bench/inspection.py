@@ -22,6 +22,7 @@ from ..formats import ply
 from ..inspection import instance_metrics
 from ..inspection.design_check import inspect, same_size
 from ..inspection.segment import segment
+from ..inspection.silhouette import views_of_scan
 from ..model import spec as spec_mod
 from ..model.rebar_tables import bar_size
 from ..pipeline.runner import run_sample
@@ -56,12 +57,12 @@ def run_inspect_suite(size: str = "full") -> list[dict]:
             sample_s = time.perf_counter() - started
             design = spec_mod.check(json.loads((Path(tmp) / "s" / "spec.json").read_text()))
             data = ply.read(Path(tmp) / "s" / "points.ply")
-        xyz = ply.xyz_of(data)
-        try:
-            report = inspect(design, xyz).report
-        except Unusable as outcome:  # too little steel in the cloud to register: a result, the row says why
-            rows.append(row | {"failed": str(outcome)})
-            continue
+            xyz = ply.xyz_of(data)
+            try:  # as `inspect --scan` does: an sfm-mvs sample's photographs size its bars
+                report = inspect(design, xyz, views=views_of_scan(Path(tmp) / "s")).report
+            except Unusable as outcome:  # too little steel in the cloud to register: a result, the row says why
+                rows.append(row | {"failed": str(outcome)})
+                continue
         rows.append(row | {"points": len(xyz), "sample_s": sample_s, "report": report,
                            "segmentation": segmentation_ap(data, xyz)})
     return rows
@@ -80,8 +81,9 @@ def _in_range(designation: str, low_mm: float, high_mm: float) -> bool:
     return low_mm <= bar_size(designation).diameter_mm <= high_mm
 
 
-def diameter_accuracy(rows, low_mm, high_mm, method: str = "hough") -> tuple[float | None, int]:
-    """Share (%) of inspected bars sized low..high mm whose class (``hough`` or ``lsq``) is the design's."""
+def diameter_accuracy(rows, low_mm, high_mm, method: str = "designation") -> tuple[float | None, int]:
+    """Share (%) of inspected bars sized low..high mm whose class is the design's: the one the report judged
+    (``designation``: from the silhouettes where the scan has its photographs), or the cloud's ``hough`` or ``lsq``."""
     hits = [same_size(b["measured"][method], b["designation"]) for r in rows for b in r["report"]["bars"]
             if b["measured"] and b["status"] != "not_inspected" and _in_range(b["designation"], low_mm, high_mm)]
     return (100 * float(np.mean(hits)) if hits else None), len(hits)

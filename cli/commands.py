@@ -241,13 +241,25 @@ def _inspect_scan(design: dict, design_path: Path, points: np.ndarray, scan_path
             if progress_file:
                 write_text(progress_file, json.dumps({"stage": what, "share": share}))
 
-        result = design_check.inspect(design, points, tolerances, candidates, args.register, progress)
+        result = design_check.inspect(design, points, tolerances, candidates, args.register, progress,
+                                      _photographs(scan_path, args))
     report = {"design": str(design_path), "scan": str(scan_path)} | result.report
     with staged_folder(out) as staging:
         _write_json(staging / "report.json", report)
         np.save(staging / "point_status.npy", result.point_status)
         report_plot.plan_view(design, report, staging / "plan.png")
     return report
+
+
+def _photographs(scan: Path, args) -> list:
+    """The scan's calibrated photographs (--silhouettes auto), where the scan is a folder that keeps them
+    and its points were read in its own frame (no --units or --up that would move them off its cameras)."""
+    from ..inspection import silhouette
+
+    moved = getattr(args, "units", None) not in (None, "m") or getattr(args, "up", None) not in (None, "z")
+    if args.silhouettes == "off" or moved or not Path(scan).is_dir():
+        return []
+    return silhouette.views_of_scan(scan)
 
 
 def cmd_reconstruct(args) -> int:

@@ -213,6 +213,10 @@ def _inspection_arguments(parser) -> None:
     parser.add_argument("--register", default="auto", choices=("auto", "always", "never"),
                         help="register the scan to the design first (auto: unless nearly all rebar lies on "
                              "design bars; it turns the scan about Z only)")
+    parser.add_argument("--silhouettes", default="auto", choices=("auto", "off"),
+                        help="size bars by their outlines in the scan's photographs (auto: where the scan "
+                             "folder keeps its sparse model and photographs, as sample and reconstruct leave "
+                             "them; off: by the cloud's circles alone)")
 
 
 PHOTO_HELP = ("Photographs: JPEG, PNG or HEIC (with pillow-heif), any size, about 10 to several hundred, with an "

@@ -15,12 +15,12 @@ the measured standard size must be the designed one.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from . import diameter as dia, segment, spacing
+from . import diameter as dia, segment, silhouette, spacing
 from ..common.errors import TooLittleSteel, UserError
 from ..common.laps import Laps
 from ..model import rebar_tables
@@ -110,6 +110,7 @@ class MeasuredLine:
     diameter: dia.LineDiameter
     bar: int | None = None  # matched design bar
     match_distance_mm: float | None = None
+    silhouette: silhouette.Votes | None = None  # radius votes from the photographs
 
     @property
     def runaway_share(self) -> float:
@@ -120,8 +121,12 @@ class MeasuredLine:
 
 def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerances(),
             candidates: str | list = "auto", register: str = "auto",
-            progress: Callable[[str, float], None] | None = None) -> Inspection:
-    """The report of one scan against one design, and the status of each scan point."""
+            progress: Callable[[str, float], None] | None = None,
+            views: Sequence[silhouette.View] = ()) -> Inspection:
+    """The report of one scan against one design, and the status of each scan point.
+
+    ``views``: the scan's calibrated photographs in its own frame, where it keeps them; each bar's size
+    is then read from its silhouettes in them (silhouette.py), the cloud's circles standing in elsewhere."""
     tolerances.check()
     laps = Laps()
     report_progress = progress or (lambda what, share: None)
@@ -142,13 +147,17 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
     bounds = np.searchsorted(seg.line[order], np.arange(len(seg.lines) + 2))
     lines = []
     for k, line in enumerate(seg.lines):
-        report_progress("diameters", 0.4 + 0.5 * k / max(1, len(seg.lines)))
+        report_progress("diameters", 0.4 + 0.3 * k / max(1, len(seg.lines)))
         measured = _measure_line(line.id, points[order[bounds[line.id]:bounds[line.id + 1]]], chosen)
         if measured is not None:
             lines.append(measured)
     laps.lap("diameters")
+    if views:
+        _measure_silhouettes(lines, silhouette.in_frame(views, registration.get("scan_to_design")), chosen,
+                             lambda share: report_progress("silhouettes", 0.7 + 0.2 * share))
+        laps.lap("silhouettes")
     _match(lines, models, tolerances.match_distance_m)
-    bars = _bar_results(models, lines, seen)
+    bars = _bar_results(models, lines, seen, chosen)
     spacings = _spacing_results(models, lines, tolerances)
     laps.lap("comparison")
     report_progress("report", 0.95)
@@ -158,6 +167,7 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
         "warnings": registration.get("warnings", []),
         "tolerances": asdict(tolerances),
         "candidates": [name for name, _ in chosen],
+        "diameters_from": _size_sources(bars, len(views)),
         "segmentation": {"bar_instances": len(seg.scores), "line_instances": len(seg.lines),
                          "ground_points": int(seg.ground.sum()), "points": len(points)},
         "bars": bars,
@@ -317,6 +327,21 @@ def _chosen_candidates(candidates) -> tuple:
     return dia.resolve_candidates(candidates)
 
 
+def _measure_silhouettes(lines: list[MeasuredLine], views, candidates, progress) -> None:
+    """Each line's radius votes from its silhouettes, about the centreline its slice circles gave."""
+    radii = [size / 2000.0 for _, size in candidates]
+    axes = []
+    for line in lines:
+        direction = line.piece.end - line.piece.start
+        length = float(np.linalg.norm(direction))
+        # the cloud's size, kept to the candidates' range, only scales the profile's reach
+        radius = float(np.clip(line.diameter.diameter_lsq_mm / 2000.0, min(radii), max(radii)))
+        axes.append(silhouette.Axis(line.piece.start, direction / max(length, 1e-9), 0.0, length,
+                                    radius if np.isfinite(radius) else min(radii)))
+    for line, votes in zip(lines, silhouette.radii(axes, views, radii, progress)):
+        line.silhouette = votes
+
+
 def _measure_line(line_id: int, pts: np.ndarray, candidates) -> MeasuredLine | None:
     measured = dia.inspect_line(pts, candidates)
     if measured.designation_hough is None:
@@ -456,7 +481,7 @@ def _seen_shares(models, points: np.ndarray) -> dict[int, tuple[float, float]]:
     return shares
 
 
-def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float, float]]) -> list[dict]:
+def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float, float]], candidates) -> list[dict]:
     results = []
     for model in models:
         mine = [line for line in lines if line.bar == model.id]
@@ -477,6 +502,7 @@ def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float,
                                   "lsq_mm": round(lsq_mm, 2), "lsq": dia.nearest_designation(lsq_mm, [
                                       (name, size) for name, size in _series_of(hough)]),
                                   "points": sum(line.points for line in mine), "slices": sum(votes.values())}
+            record["measured"].update(_silhouette_size(mine, candidates) or {"designation": hough, "source": "cloud"})
             record["status"] = _diameter_status(record["measured"], model.designation)
         if model.role == "chair":  # supports, not designed reinforcement: reported, never an issue
             record["status"] = "not_inspected"
@@ -491,10 +517,31 @@ def _unmatched_status(seen_share: float, steel_share: float) -> str:
     return "unresolved" if steel_share >= UNRESOLVED_STEEL_SHARE else "missing"
 
 
+def _size_sources(bars: list[dict], photographs: int) -> dict:
+    """How many bars the photographs' silhouettes sized, and how many the cloud's circles."""
+    sources = [bar["measured"]["source"] for bar in bars if bar["measured"] is not None]
+    return {"photographs": photographs, "silhouettes": sources.count("silhouettes"), "cloud": sources.count("cloud")}
+
+
+def _silhouette_size(lines: list[MeasuredLine], candidates) -> dict | None:
+    """The size the bar's silhouettes agree on, where enough stations of its lines were measured."""
+    votes = silhouette.Votes.pooled([line.silhouette for line in lines if line.silhouette is not None])
+    size_mm = silhouette.diameter_mm(votes)
+    if size_mm is None:
+        return None
+    return {"designation": dia.nearest_designation(size_mm, candidates), "source": "silhouettes",
+            "silhouette_mm": round(size_mm, 2), "silhouette_stations": votes.stations}
+
+
 def _diameter_status(measured: dict, designation: str) -> str:
-    if same_size(measured["hough"], designation):
+    """ok where the judged size is the design's.  A wrong size is an issue only where the cloud bears it out
+    too, its sections mostly voting for it and its circles naming it: the silhouettes then agree with it,
+    never stand in for it, so they can clear a bar but not accuse one alone."""
+    judged = measured["designation"]
+    if same_size(judged, designation):
         return "ok"
-    supported = measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE and same_size(measured["lsq"], measured["hough"])
+    supported = (measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE and same_size(measured["hough"], judged)
+                 and same_size(measured["lsq"], judged))
     return "wrong_diameter" if supported else "diameter_uncertain"
 
 
@@ -575,14 +622,14 @@ def _issues(bars: list[dict], spacings: list[dict], lines: dict[int, MeasuredLin
         elif bar["status"] == "wrong_diameter":
             measured = bar["measured"]
             issues.append({"key": f"diameter:{bar['id']}", "kind": "wrong_diameter", "bars": [bar["id"]],
-                           "design": bar["designation"], "measured": measured["hough"],
+                           "design": bar["designation"], "measured": measured["designation"],
                            "evidence": {"lines": [_circle_evidence(lines[i]) for i in bar["lines"]],
                                         "points": measured["points"], "slices": measured["slices"],
                                         "hough_vote_share": measured["hough_vote_share"],
-                                        "lsq_mm": measured["lsq_mm"]},
-                           "message": f"bar {bar['id']} is {measured['hough']} ({measured['hough_vote_share']:.0%} "
-                                      f"of {measured['slices']} sections, LSQ {measured['lsq_mm']:g} mm over "
-                                      f"{measured['points']:,} points), designed {bar['designation']}"})
+                                        "lsq_mm": measured["lsq_mm"], "silhouette_mm": measured.get("silhouette_mm"),
+                                        "silhouette_stations": measured.get("silhouette_stations")},
+                           "message": f"bar {bar['id']} is {measured['designation']} ({_size_evidence(measured)}), "
+                                      f"designed {bar['designation']}"})
     for item in spacings:
         if item["status"] == "out_of_tolerance":
             a, b = item["bars"]
@@ -595,6 +642,14 @@ def _issues(bars: list[dict], spacings: list[dict], lines: dict[int, MeasuredLin
                                       f"{item['design_mm']:g} +- {item['tolerance_mm']:g} mm (over "
                                       f"{item['overlap_m']:.2f} m)"})
     return issues
+
+
+def _size_evidence(measured: dict) -> str:
+    cloud = (f"{measured['hough_vote_share']:.0%} of {measured['slices']} sections, LSQ {measured['lsq_mm']:g} mm "
+             f"over {measured['points']:,} points")
+    if measured["source"] != "silhouettes":
+        return cloud
+    return f"silhouettes {measured['silhouette_mm']:g} mm at {measured['silhouette_stations']:,} stations; {cloud}"
 
 
 def _circle_evidence(line: MeasuredLine) -> dict:

@@ -89,5 +89,5 @@ def _bar_label(bar: dict, flagged: bool) -> str:
     if bar["status"] in words:
         return f"{bar['id']} {words[bar['status']]}"
     if flagged and bar["measured"] is not None and bar["status"] == "wrong_diameter":
-        return f"{bar['id']} {bar['measured']['hough']}"
+        return f"{bar['id']} {bar['measured']['designation']}"
     return str(bar["id"])

@@ -14,6 +14,7 @@ import pytest
 
 from conftest import run_cli
 from rebar_synth.formats import ply
+from rebar_synth.inspection import silhouette
 from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
 from rebar_synth.recon import align, dense
@@ -93,6 +94,29 @@ def test_the_sample_keeps_the_aligned_sparse_model_and_per_stage_times(sfm_sampl
     assert {"features", "matching", "mapping", "alignment", "dense", "fusion"} <= set(
         metrics["photogrammetry"]["seconds"])
     assert not (sfm_sample / ".photogrammetry").exists()
+
+
+def test_inspect_reads_the_samples_photographs_unless_told_not_to(sfm_sample, tmp_path):
+    """The sample's sparse model and renders are its photographs.  At 320x240 most bars are under four
+    pixels wide and keep the cloud's size; how well outlines size bars is test_silhouette.py's and the
+    benchmark's (bench --suite inspect) to say."""
+    sources = {}
+    for switch in ("auto", "off"):
+        out = tmp_path / switch
+        result = run_cli("inspect", "--design", str(sfm_sample / "spec.json"), "--scan", str(sfm_sample),
+                         "--out", str(out), "--silhouettes", switch)
+        assert result.returncode == 0, result.stderr
+        report = json.loads((out / "report.json").read_text())
+        sized = [bar["measured"] for bar in report["bars"] if bar["measured"] is not None]
+        sources[switch] = report["diameters_from"]
+        assert sources[switch]["silhouettes"] + sources[switch]["cloud"] == len(sized) >= 4
+        assert all(m["silhouette_stations"] >= silhouette.MIN_SAMPLES for m in sized if m["source"] == "silhouettes")
+    assert sources["auto"]["photographs"] == _registered(sfm_sample)
+    assert sources["off"]["photographs"] == sources["off"]["silhouettes"] == 0
+
+
+def _registered(sample: Path) -> int:
+    return json.loads((sample / "metrics.json").read_text())["photogrammetry"]["sfm"]["registered"]
 
 
 def test_the_sweep_is_bounded_by_the_sparse_points_that_reproject_well(sfm_sample):
