@@ -175,7 +175,24 @@ def _photogrammetry_finding(rows: list[dict]) -> list[str]:
     coverage = (f"{unmeasured} of its {sp['designed']} design spacings are not measured: the targets above are "
                 "judged on what was." if unmeasured else "Every design spacing is measured.")
     return ["", f"The `sfm-mvs` slab ({points:,} points) has {sp['n']} of {sp['designed']} spacings measured and "
-                f"AP50 {_mean_score(group, 'ap50'):.1f}{against}.{_coverage_sentence(group)} {coverage}"]
+                f"AP50 {_mean_score(group, 'ap50'):.1f}{against}.{_coverage_sentence(group)} {coverage}"
+                f"{_silhouette_sentence(group)}"]
+
+
+def _silhouette_sentence(group: list[dict]) -> str:
+    """What sizing by the photographs' outlines changed, against the cloud's Hough classes on the same bars."""
+    sources = [r["report"].get("diameters_from", {}) for r in group]
+    by_outline = sum(s.get("silhouettes", 0) for s in sources)
+    if not by_outline:
+        return ""
+    sized = by_outline + sum(s.get("cloud", 0) for s in sources)
+    judged, n = diameter_accuracy(group, *SMALL_MM)
+    cloud, _ = diameter_accuracy(group, *SMALL_MM, "hough")
+    seconds = np.mean([r["report"]["seconds"].get("silhouettes", 0.0) for r in group])
+    comparison = (f" D10-D13 accuracy is {judged:.1f} % of {n} bars; by the cloud's Hough classes alone the same bars "
+                  f"give {cloud:.1f} %." if judged is not None and cloud is not None else "")
+    return (f" Its photographs sized {by_outline} of the {sized} bars measured by their outlines "
+            f"({seconds:.1f} s a sample), the cloud the rest.{comparison}")
 
 
 def _failures(rows: list[dict]) -> list[str]:
@@ -232,8 +249,10 @@ def inspect_report(rows: list[dict]) -> str:
              f"{_seeds_text(rows)} (no setting of the inspection was chosen on them; the segmenter's own-axis and "
              "found-lines rules were made after reading how it failed on seed 23's sfm-mvs cloud), "
              "then `inspect` with the sample's own spec as the design (no defects: every spacing and diameter has "
-             "a known true value). Diameter accuracy is at the bar level (majority of the Hough classes of the "
-             "bar's lines) over the bars found; spacing errors over every measured design spacing. Segmentation: "
+             "a known true value). Diameter accuracy is at the bar level over the bars found: the size the report "
+             "judged, from the bar's outlines in the photographs where the sample keeps them (sfm-mvs: its sparse "
+             "model and renders, as `inspect --silhouettes auto` reads them) and they resolve it, else the majority "
+             "of the Hough classes of the bar's lines; spacing errors over every measured design spacing. Segmentation: "
              "AP of the baseline segmenter against the sample's labels, all bars as one class. Usable: the "
              "sample's usable-output judgement (truth/usability.py). Figures are over all seeds of a row (AP: the mean); "
              "the last column names each row's worst seed.", "",
