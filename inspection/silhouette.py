@@ -147,8 +147,9 @@ def radii(axes: Sequence[Axis], views: Sequence[View], candidate_radii_m: Sequen
     samples: list[list[Votes]] = [[] for _ in axes]
     for done, view in enumerate(views):
         image = None
+        outlines = _Outlines(axes, view)
         for k, axis in enumerate(axes):
-            stations = _stations_in_view(axis, axes, k, view)
+            stations = _stations_in_view(axis, k, view, outlines)
             if stations is None:
                 continue
             image = view.load() if image is None else image
@@ -196,7 +197,35 @@ def _project(view: View, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pixels, depth
 
 
-def _stations_in_view(axis: Axis, axes: Sequence[Axis], k: int, view: View):
+class _Outlines:
+    """Every line's centreline as an image segment, with its half-width in pixels, in one view."""
+
+    def __init__(self, axes: Sequence[Axis], view: View):
+        ends = np.array([[a.origin + a.start_m * a.direction, a.origin + a.end_m * a.direction] for a in axes])
+        pixels, depth = _project(view, ends.reshape(-1, 3))
+        self.start, self.end = pixels[0::2], pixels[1::2]
+        nearer = np.maximum(np.minimum(depth[0::2], depth[1::2]), 1e-3)
+        self.half_width_px = np.array([a.radius_m for a in axes]) * view.camera.mean_focal_length() / nearer
+        # partly behind the camera: such a line is never near what this view measures
+        self.ahead = np.isfinite(self.start).all(axis=1) & np.isfinite(self.end).all(axis=1)
+
+    def clear(self, pixels: np.ndarray, reach_px: np.ndarray, own: int) -> np.ndarray:
+        """Of these profile centres, those with no other line's outline within the profile's reach:
+        a crossing, a lap or a bar in front spoils a profile."""
+        others = self.ahead.copy()
+        others[own] = False
+        if not others.any():
+            return np.isfinite(pixels[:, 0])
+        a, b = self.start[others], self.end[others]  # (M, 2)
+        ab = b - a
+        t = np.einsum("smk,mk->sm", pixels[:, None, :] - a[None], ab) / np.maximum((ab * ab).sum(1), 1e-12)
+        nearest = a[None] + np.clip(t, 0.0, 1.0)[..., None] * ab[None]  # (S, M, 2)
+        gap = np.linalg.norm(pixels[:, None, :] - nearest, axis=2) - self.half_width_px[others][None]
+        with np.errstate(invalid="ignore"):
+            return (gap > reach_px[:, None] + CLEARANCE_PX).all(axis=1)
+
+
+def _stations_in_view(axis: Axis, k: int, view: View, outlines: _Outlines):
     """Stations (metres along the axis) whose profile lies in the image, clear of other lines."""
     length = axis.end_m - axis.start_m
     along = axis.start_m + length * np.linspace(END_MARGIN, 1 - END_MARGIN, STATIONS)
@@ -205,7 +234,7 @@ def _stations_in_view(axis: Axis, axes: Sequence[Axis], k: int, view: View):
     focal = view.camera.mean_focal_length()
     reach_px = PROFILE_REACH_RADII * axis.radius_m * focal / np.maximum(depth, 1e-3)
     inside = _inside(view, pixels, reach_px + IMAGE_MARGIN_PX)
-    keep = inside & _clear_of_others(pixels, reach_px, axes, k, view, focal)
+    keep = inside & outlines.clear(pixels, reach_px, k)
     return along[keep] if keep.sum() else None
 
 
@@ -214,27 +243,6 @@ def _inside(view: View, pixels: np.ndarray, margin: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         return ((pixels[:, 0] >= margin) & (pixels[:, 0] <= width - margin)
                 & (pixels[:, 1] >= margin) & (pixels[:, 1] <= height - margin))
-
-
-def _clear_of_others(pixels, reach_px, axes: Sequence[Axis], k: int, view: View, focal: float) -> np.ndarray:
-    """No other line's outline within the profile's reach: a crossing, a lap or a bar in front spoils it."""
-    clear = np.isfinite(pixels[:, 0])
-    for j, other in enumerate(axes):
-        if j == k or not clear.any():
-            continue
-        ends = other.origin + np.outer([other.start_m, other.end_m], other.direction)
-        (a, b), depth = _project(view, ends)
-        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-            continue  # partly behind the camera: such a line is never near what this view measures
-        other_px = other.radius_m * focal / max(float(depth.min()), 1e-3)
-        clear &= _segment_distance(pixels, a, b) > reach_px + other_px + CLEARANCE_PX
-    return clear
-
-
-def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    t = np.clip(((points - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
 
 
 # --- the two edges of one profile ---------------------------------------------------------------

@@ -24,7 +24,7 @@ def inspect_command(settings, progress_file: Path) -> list[str]:
             "--spacing-tolerance-mm", str(settings.spacing_tolerance_mm),
             "--spacing-tolerance-ratio", str(settings.spacing_tolerance_ratio),
             "--tie-tolerance-share", str(settings.tie_tolerance_share), "--progress-file", str(progress_file),
-            *scan_options(settings)]
+            "--silhouettes", "auto" if settings.silhouettes else "off", *scan_options(settings)]
 
 
 def scan_options(settings) -> list[str]:

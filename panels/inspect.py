@@ -1,7 +1,7 @@
 """Inspect: design, scan, tolerances, run in a background process; the result is coloured on the scan."""
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, StringProperty
 
 from ..formats.scans import UNITS, UP_AXES
 
@@ -26,6 +26,9 @@ class RebarSynthInspectSettings(StageSettings, bpy.types.PropertyGroup):
     spacing_tolerance_ratio: FloatProperty(name="Spacing Tolerance Ratio", min=0.0, max=1.0, default=0.10)
     tie_tolerance_share: FloatProperty(name="Tie Tolerance (share of member)", min=0.0, max=1.0, default=1 / 12,
                                        description="Tie and stirrup spacing tolerance (ACI 117: 1/12)")
+    silhouettes: BoolProperty(name="Size Bars by Their Outlines", default=True,
+                              description="Where the scan folder keeps its sparse model and photographs (a sample, "
+                                          "a reconstruct scan), size each bar by its outlines in them")
 
 
 class VIEW3D_PT_rebar_synth_inspect(RebarPanel, stage="inspect"):
@@ -37,5 +40,6 @@ class VIEW3D_PT_rebar_synth_inspect(RebarPanel, stage="inspect"):
         draw_props(layout, settings, ("report_dir",))
         draw_props(layout, settings, ("spacing_tolerance_mm", "spacing_tolerance_ratio", "tie_tolerance_share"),
                    align=True)
+        draw_props(layout, settings, ("silhouettes",))
         draw_run_button(layout, "rebar_synth.inspect_scan", self.stage, icon="VIEWZOOM")
         layout.label(text="Points: green within tolerance, red issue, blue unmatched (Attribute colour)")

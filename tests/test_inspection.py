@@ -223,6 +223,9 @@ def test_the_inspect_panel_runs_inspect_and_colours_the_scan(empty_blend, tmp_pa
         settings.scan_path = str(slab_with_defects)
         settings.report_dir = str(tmp_path / "report")
         progress = tmp_path / "progress.json"
+        settings.silhouettes = False
+        assert inspect_command(settings, progress)[-2:] == ["--silhouettes", "off"]
+        settings.silhouettes = True  # a mesh sample keeps no sparse model: the cloud sizes its bars either way
         command = inspect_command(settings, progress)
         run = subprocess.run(command, capture_output=True, text=True, timeout=600)
         assert run.returncode == 0, run.stderr
