@@ -84,9 +84,14 @@ def _in_range(designation: str, low_mm: float, high_mm: float) -> bool:
 def diameter_accuracy(rows, low_mm, high_mm, method: str = "designation") -> tuple[float | None, int]:
     """Share (%) of inspected bars sized low..high mm whose class is the design's: the one the report judged
     (``designation``: from the silhouettes where the scan has its photographs), or the cloud's ``hough`` or ``lsq``."""
-    hits = [same_size(b["measured"][method], b["designation"]) for r in rows for b in r["report"]["bars"]
+    hits = [same_size(_class_of(b["measured"], method), b["designation"]) for r in rows for b in r["report"]["bars"]
             if b["measured"] and b["status"] != "not_inspected" and _in_range(b["designation"], low_mm, high_mm)]
     return (100 * float(np.mean(hits)) if hits else None), len(hits)
+
+
+def _class_of(measured: dict, method: str) -> str:
+    # a report made before the silhouettes judged every size by the Hough class: that was its designation
+    return measured.get("designation", measured["hough"]) if method == "designation" else measured[method]
 
 
 def design_bars(rows, low_mm, high_mm) -> int:

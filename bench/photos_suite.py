@@ -32,6 +32,7 @@ from tqdm import tqdm
 from ..common.errors import Unusable
 from ..formats import scans
 from ..inspection.design_check import inspect
+from ..inspection.silhouette import views_of_scan
 from ..model import spec as spec_mod
 from ..pipeline.photo_scan import PhotoScanOptions, reconstruct_photos
 from ..pipeline.runner import run_sample
@@ -109,7 +110,8 @@ def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> d
             "registered": details["sfm"]["registered"], "images": len(details["images"]), "points": details["points"]}
     started = time.perf_counter()
     try:
-        report = inspect(design, scans.read_scan(root / "scan" / "points.ply").points).report
+        report = inspect(design, scans.read_scan(root / "scan" / "points.ply").points,
+                         views=views_of_scan(root / "scan")).report  # as `inspect --scan SCAN` reads it
     except Unusable as outcome:
         return row | {"failed": f"inspect: {outcome}"} | scan_errors(truth, root / "scan")
     return row | {"inspect_s": time.perf_counter() - started, "report": report} | scan_errors(truth, root / "scan")

@@ -73,7 +73,8 @@ def _number(value) -> float | None:
     return number if math.isfinite(number) and number > 0 else None
 
 
-def _open(path: Path):
+def open_photo(path: Path):
+    """The photograph opened by Pillow (HEIC through pillow-heif), or a UserError naming it."""
     from PIL import Image  # Pillow: only where photographs are read
 
     if path.suffix.lower() in (".heic", ".heif"):
@@ -90,7 +91,7 @@ def _open(path: Path):
 
 
 def read_photo(path: Path, root: Path) -> Photo:
-    image = _open(path)
+    image = open_photo(path)
     with image:
         exif = image.getexif()
         inner = exif.get_ifd(_EXIF_IFD)

@@ -38,6 +38,7 @@ CLEARANCE_PX = 3.0  # another line's outline this close to a profile's reach spo
 DENSITY_STEP_M = 0.025e-3
 DENSITY_WIDTH_M = 0.2e-3  # about the spread of one bar's silhouettes between views
 OUTLINE_PEAK_SHARE = 0.6
+HEIC = (".heic", ".heif")
 MIN_SAMPLES = 40  # stations per bar, over all views: fewer and the peak is not trusted
 
 
@@ -126,14 +127,24 @@ def _image_file(images: Path, name: str) -> Path | None:
     for candidate in (images / name, images / Path(name).name):
         if candidate.is_file():
             return candidate
+        # reconstruct reads a HEIC photograph through a JPEG copy named after it (IMG_1.heic -> IMG_1.heic.jpg)
+        original = candidate.with_suffix("")
+        if candidate.suffix.lower() == ".jpg" and original.suffix.lower() in HEIC and original.is_file():
+            return original
     return None
 
 
 def _loader(path: Path) -> Callable[[], np.ndarray]:
+    """The stored pixels, as COLMAP read them: EXIF orientation ignored, a HEIC decoded as its JPEG copy was."""
     def load() -> np.ndarray:
+        if path.suffix.lower() in HEIC:
+            from ..formats import exif
+
+            with exif.open_photo(path) as opened:
+                return np.asarray(opened.convert("RGB"))[..., ::-1].astype(np.float32)
         import cv2  # opencv-python-headless: read only when a view is measured
 
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
         if image is None:
             raise OSError(f"cannot read image '{path}'")
         return image.astype(np.float32)
