@@ -4,8 +4,9 @@ The design is a spec (as designed) or an IFC read by ``ifc.read_design``.  The s
 point cloud; when it is not in the design's frame (few points on the design's bars) it is
 registered first: matched centroids and principal axes turned in 30-degree steps for coarse
 starts, each refined by ICP on a few thousand points, the best refined at shrinking distances.  Measured line instances are matched to design bars by their centrelines; a bar's
-diameter is the majority of its lines' Hough classes (several lines may show one bar, the
-inspection paper's rebar level), a spacing the mean over the lines of its two bars.
+diameter is the size its outlines in the scan's photographs agree on, where the scan keeps them
+(silhouette.py), else the majority of its lines' Hough classes (several lines may show one bar, the
+inspection paper's rebar level); a spacing is the mean over the lines of its two bars.
 
 Default tolerances (shared/reference/rebar.md): bar spacing +- max(10 % of the spacing, 15 mm)
 (AS/NZS); tie and stirrup spacing +- 1/12 of the member's least dimension (ACI 117); diameter:
