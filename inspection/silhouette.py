@@ -24,7 +24,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-STATIONS = 64  # per line and view: enough for a median, few enough to stay cheap
+STATIONS = 64  # per line and view: enough votes for a peak, few enough to stay cheap
 END_MARGIN = 0.08  # share of a line's length at each end left out: hooks, bends and cut ends
 PROFILE_STEP_PX = 0.25
 ALONG_PX = (-2.0, -1.0, 0.0, 1.0, 2.0)  # a profile is the mean of five, beating render and sensor noise
@@ -35,9 +35,9 @@ IMAGE_MARGIN_PX = 4.0
 EDGES_KEPT = 3  # colour steps kept per side of a profile
 EDGE_SHARE = 0.25  # of the side's strongest: a weaker step is ground texture
 CLEARANCE_PX = 3.0  # another line's outline this close to a profile's reach spoils it
-DENSITY_STEP_M = 0.025e-3
+DENSITY_STEP_M = 0.025e-3  # the grid the votes' density is read on: well under the width
 DENSITY_WIDTH_M = 0.2e-3  # about the spread of one bar's silhouettes between views
-OUTLINE_PEAK_SHARE = 0.6
+OUTLINE_PEAK_SHARE = 0.6  # of the highest peak: a wider one this strong is the outline (diameter_mm)
 HEIC = (".heic", ".heif")
 MIN_SAMPLES = 40  # stations per bar, over all views: fewer and the peak is not trusted
 
@@ -77,7 +77,7 @@ class Votes:
 
 @dataclass
 class Axis:
-    """A measured line: its centreline between two stations, and the radii it may have."""
+    """A measured line: its centreline between two stations, and the cloud's estimate of its radius."""
     origin: np.ndarray
     direction: np.ndarray  # unit
     start_m: float
