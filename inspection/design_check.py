@@ -154,7 +154,9 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
             lines.append(measured)
     laps.lap("diameters")
     if views:
-        _measure_silhouettes(lines, silhouette.in_frame(views, registration.get("scan_to_design")), chosen,
+        # the fit is recorded where auto then kept the scan's frame: the views move only with the points
+        moved_by = registration["scan_to_design"] if registration["registered"] else None
+        _measure_silhouettes(lines, silhouette.in_frame(views, moved_by), chosen,
                              lambda share: report_progress("silhouettes", 0.7 + 0.2 * share))
         laps.lap("silhouettes")
     _match(lines, models, tolerances.match_distance_m)

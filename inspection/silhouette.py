@@ -18,11 +18,14 @@ the number of photographs.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
+
+from ..common.errors import UserError
 
 STATIONS = 64  # per line and view: enough votes for a peak, few enough to stay cheap
 END_MARGIN = 0.08  # share of a line's length at each end left out: hooks, bends and cut ends
@@ -94,8 +97,6 @@ def views_of_scan(folder: Path) -> list[View]:
     images = folder / "images"
     record = folder / "reconstruction.json"
     if not images.is_dir() and record.is_file():
-        import json
-
         images = Path(json.loads(record.read_text(encoding="utf-8")).get("images_folder", images))
     return views_from_model(folder / "sparse", images) if images.is_dir() else []
 
@@ -146,7 +147,8 @@ def _loader(path: Path) -> Callable[[], np.ndarray]:
 
         image = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
         if image is None:
-            raise OSError(f"cannot read image '{path}'")
+            raise UserError(f"'{path}' is not a readable image; allowed: the photographs the scan was "
+                            "made from, or --silhouettes off", field="--scan")
         return image.astype(np.float32)
     return load
 
