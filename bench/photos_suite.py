@@ -14,7 +14,10 @@ that the suite runs.
 
 A full scene takes longer on 2 cores than most sittings allow, so each scene's row is kept in
 ``benchmarks/photos/SIZE/`` with the commit and date that measured it, and a rerun measures only
-the scenes missing there (delete a row to measure it again).  The table names each row's commit.
+the scenes missing there (delete a row to measure it again).  ``bench --measure-at-most N`` measures
+at most N of the missing scenes in one sitting and lists the others as not measured yet.  Scenes go
+seed by seed, every layout at each seed, so that a part-filled table already holds both layouts.
+The table names each row's commit.
 """
 
 from __future__ import annotations
@@ -68,20 +71,25 @@ SIZES = {
 }
 
 
-def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stamp: Stamp | None = None) -> dict:
+def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stamp: Stamp | None = None,
+                     measure_at_most: int | None = None) -> dict:
     """Every scene of the size, each measured here unless ``rows_dir`` already holds its row;
-    ``stamp``: the commit and date a fresh row is recorded with (default: now)."""
+    ``stamp``: the commit and date a fresh row is recorded with (default: now); ``measure_at_most``:
+    how many missing scenes this run measures (None: all), the rest reported as not measured yet."""
     size = SIZES[size_name]
     stamp = stamp or stamp_now(f"python -m rebar_synth bench --suite photos --size {size_name}")
-    rows = []
-    jobs = [(layout, extra, seed) for layout, extra in size.scenes for seed in size.seeds]
+    rows, measured = [], 0
+    jobs = [(layout, extra, seed) for seed in size.seeds for layout, extra in size.scenes]
     for layout, extra, seed in tqdm(jobs, desc="bench photos", unit="scene", disable=None):
         path = rows_dir / f"{layout}-{seed:06d}.json" if rows_dir else None
         row = kept_row(path)
-        if row is None:
+        if row is None and measure_at_most is not None and measured >= measure_at_most:
+            row = {"layout": layout, "seed": seed, "not_measured": True}
+        elif row is None:
             with tempfile.TemporaryDirectory() as tmp:
                 row = _one_scene(Path(tmp), layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
             keep_row(path, row)  # the report and scan errors are JSON's own types
+            measured += 1
         rows.append(row)
     return {"size": size_name, "views": size.views, "resolution": size.resolution, "rows": rows}
 
@@ -126,6 +134,9 @@ def photos_report(result: dict) -> str:
              "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect | measured at |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
+        if row.get("not_measured"):
+            lines.append(f"| {row['layout']} | {row['seed']} | not measured yet | | | | | | | | | | |")
+            continue
         if "failed" in row and "report" not in row:
             lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | | "
                          f"{measured_at(row)} |")
@@ -142,8 +153,16 @@ def photos_report(result: dict) -> str:
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
                      + (f"{small:.1f} % ({n_small})" if small is not None else "-")
                      + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s | {measured_at(row)} |")
-    lines += ["", *_findings(rows)]
+    lines += ["", *_findings(rows), *_still_to_measure(rows)]
     return "\n".join(lines) + "\n"
+
+
+def _still_to_measure(rows: list[dict]) -> list[str]:
+    missing = [f"{r['layout']} {r['seed']}" for r in rows if r.get("not_measured")]
+    if not missing:
+        return []
+    return [f"- not measured yet: {', '.join(missing)} ({len(rows) - len(missing)} of {len(rows)} scenes measured; "
+            f"each later run measures the missing ones)."]
 
 
 def _frame_cell(row: dict) -> str:
@@ -157,7 +176,7 @@ def _frame_cell(row: dict) -> str:
 def _findings(rows: list[dict]) -> list[str]:
     done = [r for r in rows if "report" in r]
     if not done:
-        return ["No scene gave a scan."]
+        return [] if all(r.get("not_measured") for r in rows) else ["No scene gave a scan."]
     out = []
     for layout, paper_key in (("slab", "scale_slab_pct"), ("column", "scale_column_pct")):
         group = [r for r in done if r["layout"] == layout]

@@ -23,8 +23,10 @@ SIZES_OF = {"tradeoffs": tradeoffs.SIZES, "scaleout": scaleout.SIZES, "front": f
 def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench", suites=ALL,
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
         scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full",
-        front_size: str = "full", inspect_size: str = "full", sweep_factors=tuple(photogrammetry.SWEEPS)) -> None:
-    """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were."""
+        front_size: str = "full", inspect_size: str = "full", sweep_factors=tuple(photogrammetry.SWEEPS),
+        measure_at_most: int | None = None) -> None:
+    """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were.
+    ``measure_at_most``: the photos suite's cap on scenes measured in this run (None: every missing one)."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
     if "build" in suites:
@@ -43,7 +45,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite(inspect_size))
     if "photos" in suites:
         rows = out.parent / "benchmarks" / "photos" / photos_size
-        sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size, rows, stamp))
+        sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size, rows, stamp,
+                                                                                         measure_at_most))
     if "site" in suites:
         sections["site"] = site_suite.site_report(site_suite.run_site_suite(site_size))
     if "tradeoffs" in suites:

@@ -399,6 +399,9 @@ def cmd_bench(args) -> int:
                         f"{', '.join(suites.SIZES_OF[args.suite])}", field="--size")
     if args.factor and args.suite != "sweep":
         raise UserError("--factor applies to --suite sweep", field="--factor")
+    if args.measure_at_most is not None and (args.suite != "photos" or args.measure_at_most < 1):
+        raise UserError(f"{args.measure_at_most} is not allowed with --suite {args.suite}; allowed: a count of 1 or "
+                        f"more, with --suite photos", field="--measure-at-most")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -413,7 +416,8 @@ def cmd_bench(args) -> int:
     if args.suite in ("scaleout", "front", "photos", "site", "inspect"):
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
                    scaleout_size=args.size or "full", photos_size=args.size or "full",
-                   site_size=args.size or "full", front_size=args.size or "full", inspect_size=args.size or "full")
+                   site_size=args.size or "full", front_size=args.size or "full", inspect_size=args.size or "full",
+                   measure_at_most=args.measure_at_most)
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"

@@ -369,6 +369,9 @@ def _bench_command(commands) -> None:
     bench.add_argument("--factor", action="append", metavar="F",
                        help="with --suite sweep: rerun only this factor's section (repeatable; default: every "
                             "factor; a wrong name lists them)")
+    bench.add_argument("--measure-at-most", type=int, metavar="N",
+                       help="with --suite photos: measure at most N of the scenes not yet kept in benchmarks/photos/SIZE "
+                            "in this run; the section lists the rest as not measured yet (default: all)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")

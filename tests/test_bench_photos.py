@@ -3,6 +3,7 @@ kept row without measuring its scene again.  The kept row here is the tiny size'
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -42,3 +43,18 @@ def test_a_scene_that_gave_no_scan_keeps_the_table_whole():
                                                        "rows": [failed]}))
     assert len(body[0]) == len(header)
     assert body[0][2] == "no scan: sfm: 3 of 60 images registered" and body[0][-1] == "`abc1234`, 2026-12-24"
+
+
+def test_a_sitting_measures_at_most_its_count_and_lists_the_rest_as_not_measured(tmp_path, monkeypatch):
+    rows = tmp_path / "photos" / "tiny"
+    rows.mkdir(parents=True)
+    shutil.copy(KEPT_ROW, rows / "slab-000001.json")
+    two_seeds = dataclasses.replace(photos_suite.SIZES["tiny"], seeds=(1, 2))
+    monkeypatch.setitem(photos_suite.SIZES, "tiny", two_seeds)
+    result = photos_suite.run_photos_suite("tiny", rows, measure_at_most=0)  # seed 2 would take minutes
+    assert [r.get("not_measured", False) for r in result["rows"]] == [False, True]
+    assert sorted(p.name for p in rows.iterdir()) == ["slab-000001.json"]
+    report = photos_suite.photos_report(result)
+    header, *body = _table(report)
+    assert [len(b) for b in body] == [len(header)] * 2 and body[1][2] == "not measured yet"
+    assert "- not measured yet: slab 2 (1 of 2 scenes measured" in report
