@@ -71,6 +71,11 @@ SIZES = {
 }
 
 
+def section_of(size_name: str) -> str:
+    """BENCHMARKS.md's section for a size: the issue's benchmark is ``photos``, the smaller sizes their own."""
+    return "photos" if size_name == "full" else f"photos-{size_name}"
+
+
 def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stamp: Stamp | None = None,
                      measure_at_most: int | None = None) -> dict:
     """Every scene of the size, each measured here unless ``rows_dir`` already holds its row;

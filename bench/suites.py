@@ -15,7 +15,7 @@ from . import build_suite, front_suite, inspection, photogrammetry, photos_suite
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
 ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "front-seeds", "photos", "site")
-            and not s.startswith("sweep-"))  # `--suite all`: these are their own runs
+            and not s.startswith(("sweep-", "photos-")))  # `--suite all`: these are their own runs
 SIZES_OF = {"tradeoffs": tradeoffs.SIZES, "scaleout": scaleout.SIZES, "front": front_suite.SIZES,
             "photos": photos_suite.SIZES, "site": site_suite.SIZES, "inspect": inspection.SIZES}  # --size's
 
@@ -45,8 +45,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite(inspect_size))
     if "photos" in suites:
         rows = out.parent / "benchmarks" / "photos" / photos_size
-        sections["photos"] = photos_suite.photos_report(photos_suite.run_photos_suite(photos_size, rows, stamp,
-                                                                                         measure_at_most))
+        result = photos_suite.run_photos_suite(photos_size, rows, stamp, measure_at_most)
+        sections[photos_suite.section_of(photos_size)] = photos_suite.photos_report(result)
     if "site" in suites:
         sections["site"] = site_suite.site_report(site_suite.run_site_suite(site_size))
     if "tradeoffs" in suites:

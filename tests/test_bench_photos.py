@@ -1,5 +1,6 @@
-"""bench --suite photos keeps each scene's row with the commit that measured it, and a rerun reports a
-kept row without measuring its scene again.  The kept row here is the tiny size's, as the suite wrote it."""
+"""bench --suite photos keeps each scene's row with the commit that measured it, a rerun reports a
+kept row without measuring its scene again, and a sitting can measure only some of the missing scenes.
+The kept row here is the tiny size's, as the suite wrote it."""
 
 from __future__ import annotations
 
@@ -58,3 +59,10 @@ def test_a_sitting_measures_at_most_its_count_and_lists_the_rest_as_not_measured
     header, *body = _table(report)
     assert [len(b) for b in body] == [len(header)] * 2 and body[1][2] == "not measured yet"
     assert "- not measured yet: slab 2 (1 of 2 scenes measured" in report
+
+
+def test_each_size_writes_its_own_section_so_a_part_filled_full_run_keeps_the_quick_one():
+    from rebar_synth.bench.sections import SUITES
+
+    names = [photos_suite.section_of(size) for size in photos_suite.SIZES]
+    assert names[0] == "photos" and len(set(names)) == len(names) and set(names) <= set(SUITES)
