@@ -49,6 +49,9 @@ class FusionOptions:
     # only drops points (12-view walk at 320x240, 2 px: 22 300 points with a 20 degree check,
     # 30 800 without, the same 0.85 within 2 mm); PatchMatch's own normals are worth checking.
     max_normal_error_deg: float | None = None  # None: off for the CPU backend, COLMAP's 10 for PatchMatch
+    # COLMAP's parallel fusion lets threads race for the pixels they share, so the cloud changed from
+    # run to run (colmap#1621: and it fuses fewer points); one thread makes a sample reproducible.
+    num_threads: int = 1
 
     def pycolmap(self, backend: str):
         import pycolmap  # on use: the command line's parser imports this module and needs none of it
@@ -57,6 +60,7 @@ class FusionOptions:
         options.min_num_pixels = self.min_num_pixels
         options.max_reproj_error = self.max_reproj_error_px
         options.max_depth_error = self.max_depth_error
+        options.num_threads = self.num_threads
         options.max_normal_error = (self.max_normal_error_deg if self.max_normal_error_deg is not None
                                     else {"cuda": 10.0, "cpu": 180.0}[backend])
         return options

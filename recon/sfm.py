@@ -40,6 +40,7 @@ TAKES_CANCELLATION_TOKEN = {"extract_features", "match_exhaustive", "match_seque
 # ground (lanes, 48 views: matching 2.7x faster than exhaustive, the cameras as accurate).
 POSITION_PAIRED = ("lanes", "known")
 SPATIAL_NEIGHBOURS = 16  # spatial matching: each image against this many nearest camera positions
+MAPPING_THREADS = 1  # reproducible cameras (_map)
 EXHAUSTIVE_MAX_VIEWS = 150  # 11 175 pairs: beyond, matching dominates the sample's time on 2 cores
 
 
@@ -182,9 +183,38 @@ def extract_features(database: Path, image_dir: Path, group: CameraGroup, option
     extraction.sift.max_num_features = options.max_features
     extraction.sift.domain_size_pooling = extraction.sift.estimate_affine_shape = options.accurate_features
     extraction.num_threads = os.cpu_count() or 1  # said outright: "all threads" (-1) logs a memory warning
-    cancellable(pycolmap.extract_features, database, image_dir, image_names=list(group.names),
-                camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction,
-                device=device())
+
+    def extract(names):
+        cancellable(pycolmap.extract_features, database, image_dir, image_names=list(names),
+                    camera_mode=pycolmap.CameraMode.SINGLE, reader_options=reader, extraction_options=extraction,
+                    device=device())
+
+    # The extractor's threads number the images as they finish, so the ids (and with them the mapper's
+    # choices) changed from run to run.  The first image makes the group's camera; the rest are entered
+    # in name order on it first, and the extractor keeps an image's id.
+    first, *rest = group.names
+    extract([first])
+    if rest:  # no names would mean every image in the folder
+        _enter_images(database, rest, first)
+        extract(rest)
+
+
+def _enter_images(database: Path, names: list[str], beside: str) -> None:
+    """``names`` entered in the database, in this order, on the camera of the image ``beside``."""
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
+
+    db = pycolmap.Database.open(database)
+    try:
+        camera_id = db.read_image_with_name(beside).camera_id
+        rig_id = db.read_rig_with_sensor(pycolmap.sensor_t(pycolmap.SensorType.CAMERA, camera_id)).rig_id
+        for name in names:
+            image_id = db.write_image(pycolmap.Image(name=name, camera_id=camera_id))
+            frame = pycolmap.Frame()
+            frame.rig_id = rig_id
+            frame.add_data_id(pycolmap.data_t(pycolmap.sensor_t(pycolmap.SensorType.CAMERA, camera_id), image_id))
+            db.write_frame(frame)  # as the extractor does for the images it enters: one frame each, on its rig
+    finally:
+        db.close()
 
 
 def match_features(database: Path, names: list[str], matcher: str, options: SfmOptions,
@@ -260,15 +290,20 @@ def _map(database: Path, image_dir: Path, sparse: Path, options: SfmOptions, ref
     never is, as it is poorly determined and drifts on weak geometry."""
     import pycolmap  # on use: the command line's parser imports this module and needs none of it
 
+    # Bundle adjustment on several threads sums in a different order each run, and the mapper's next
+    # choices follow its result: the same database gave other cameras run to run (colmap#727); on one
+    # thread it gives the same.
     if options.mapper == "global":
         pipeline = pycolmap.GlobalPipelineOptions()
         pipeline.random_seed = options.seed
+        pipeline.num_threads = pipeline.mapper.num_threads = MAPPING_THREADS
         adjustment = pipeline.mapper.bundle_adjustment
         adjustment.refine_focal_length = adjustment.refine_extra_params = refine
         adjustment.refine_principal_point = False
         return cancellable(pycolmap.global_mapping, database, image_dir, sparse, options=pipeline)
     pipeline = pycolmap.IncrementalPipelineOptions()
     pipeline.random_seed = options.seed
+    pipeline.num_threads = MAPPING_THREADS
     pipeline.ba_refine_focal_length = pipeline.ba_refine_extra_params = refine
     pipeline.ba_refine_principal_point = False
     return cancellable(pycolmap.incremental_mapping, database, image_dir, sparse, options=pipeline)

@@ -17,7 +17,7 @@ from rebar_synth.formats import ply
 from rebar_synth.inspection import silhouette
 from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
-from rebar_synth.recon import align, dense
+from rebar_synth.recon import align, dense, sfm
 from rebar_synth.truth.ground_truth import BarDistance, sample_surface
 
 SMALL = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "bars_y=4", "--param", "chairs=false",
@@ -117,6 +117,26 @@ def test_inspect_reads_the_samples_photographs_unless_told_not_to(sfm_sample, tm
 
 def _registered(sample: Path) -> int:
     return json.loads((sample / "metrics.json").read_text())["photogrammetry"]["sfm"]["registered"]
+
+
+def test_the_same_photographs_give_the_same_cameras_and_cloud_on_every_run(sfm_sample, tmp_path):
+    """A sample is reproducible only if SfM and fusion are.  COLMAP's extractor numbered the images as its
+    threads finished them, its bundle adjustment and its fusion (colmap#1621) raced on several threads:
+    the images are numbered in name order and those two run on one thread.  The sweep's own threads each
+    fill their own view."""
+    model = pycolmap.Reconstruction(sfm_sample / "sparse")
+    names = sorted(image.name for image in model.images.values())
+    camera = next(iter(model.cameras.values()))
+    lens = [sfm.CameraGroup(tuple(names), "PINHOLE", tuple(camera.params))]
+    centres = []
+    for run in range(2):
+        result = sfm.run_sfm(sfm_sample / "images", names, lens, tmp_path / f"sfm{run}", "walk", sfm.SfmOptions(seed=1))
+        centres.append(align.camera_centres(result.reconstruction))
+    assert len(centres[0]) >= 11 and centres[0].keys() == centres[1].keys()
+    assert all(np.array_equal(centres[0][name], centres[1][name]) for name in centres[0])
+    clouds = [dense.reconstruct(dense.make_workspace(model, sfm_sample / "images", tmp_path / f"dense{run}"), "cpu").points
+              for run in range(2)]
+    assert len(clouds[0]) > 10000 and np.array_equal(*clouds)
 
 
 def test_the_sweep_is_bounded_by_the_sparse_points_that_reproject_well(sfm_sample):
