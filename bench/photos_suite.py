@@ -15,7 +15,8 @@ that the suite runs.
 A full scene takes longer on 2 cores than most sittings allow, so each scene's row is kept in
 ``benchmarks/photos/SIZE/`` with the commit and date that measured it, and a rerun measures only
 the scenes missing there (delete a row to measure it again).  ``bench --measure-at-most N`` measures
-at most N of the missing scenes in one sitting and lists the others as not measured yet.  Scenes go
+at most N of the missing scenes in one sitting and lists the others as not measured yet (0: the
+section again from the kept rows alone).  Scenes go
 seed by seed, every layout at each seed, so that a part-filled table already holds both layouts.
 The table names each row's commit.
 """
@@ -136,14 +137,15 @@ def photos_report(result: dict) -> str:
                  f"{result['size']}: walk, {result['views']} views, {result['resolution']} JPEG)", "",
              "| layout | seed | registered | scale error | camera error (median / max) | frame off: tilt / turn / origin "
              "| camera error in the best fit (median / max) | spacing ME / MAE / MRE "
-             "| spacings measured | D25-D32 | D10-D13 | reconstruct / inspect | measured at |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| spacings measured | D25-D32 | D10-D13 | points | bars sized | issues (each false: no defects) "
+             "| reconstruct / inspect | measured at |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         if row.get("not_measured"):
-            lines.append(f"| {row['layout']} | {row['seed']} | not measured yet | | | | | | | | | | |")
+            lines.append(f"| {row['layout']} | {row['seed']} | not measured yet | | | | | | | | | | | | | |")
             continue
         if "failed" in row and "report" not in row:
-            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | | "
+            lines.append(f"| {row['layout']} | {row['seed']} | no scan: {row['failed']} | | | | | | | | | | | | | "
                          f"{measured_at(row)} |")
             continue
         group = [row]
@@ -157,9 +159,21 @@ def photos_report(result: dict) -> str:
                      + f" | {sp['n']} of {sp['designed']} | "
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
                      + (f"{small:.1f} % ({n_small})" if small is not None else "-")
+                     + f" | {row['points']:,} | {_sized_cell(row['report'])} | {_issues_cell(row['report'])}"
                      + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s | {measured_at(row)} |")
     lines += ["", *_findings(rows), *_still_to_measure(rows)]
     return "\n".join(lines) + "\n"
+
+
+def _sized_cell(report: dict) -> str:
+    bars = report["bars"]
+    return f"{sum(bar['measured'] is not None for bar in bars)} of {len(bars)}"
+
+
+def _issues_cell(report: dict) -> str:
+    """The scenes carry no defects, so each issue the report raises is a false alarm."""
+    kinds = [issue["kind"] for issue in report["issues"]]
+    return f"{len(kinds)} ({', '.join(sorted(kinds))})" if kinds else "0"
 
 
 def _still_to_measure(rows: list[dict]) -> list[str]:
@@ -187,8 +201,12 @@ def _findings(rows: list[dict]) -> list[str]:
         group = [r for r in done if r["layout"] == layout]
         if group:
             errors = np.abs([r["scale_error_pct"] for r in group])
+            issues = [len(r["report"]["issues"]) for r in group]
+            bars = [bar for r in group for bar in r["report"]["bars"]]
             out.append(f"- {layout}: scale error {errors.mean():.2f} % mean, {errors.max():.2f} % worst over "
-                       f"{len(group)} seed{'s' if len(group) > 1 else ''} (the paper: {PAPER[paper_key]:g} %).")
+                       f"{len(group)} seed{'s' if len(group) > 1 else ''} (the paper: {PAPER[paper_key]:g} %); "
+                       f"{sum(issues)} false issue{'' if sum(issues) == 1 else 's'} ({max(issues)} on the worst seed); "
+                       f"{sum(bar['measured'] is not None for bar in bars)} of {len(bars)} bars sized.")
     stages = {}
     for row in done:
         for stage, seconds in row["stages"].items():

@@ -399,8 +399,8 @@ def cmd_bench(args) -> int:
                         f"{', '.join(suites.SIZES_OF[args.suite])}", field="--size")
     if args.factor and args.suite != "sweep":
         raise UserError("--factor applies to --suite sweep", field="--factor")
-    if args.measure_at_most is not None and (args.suite != "photos" or args.measure_at_most < 1):
-        raise UserError(f"{args.measure_at_most} is not allowed with --suite {args.suite}; allowed: a count of 1 or "
+    if args.measure_at_most is not None and (args.suite != "photos" or args.measure_at_most < 0):
+        raise UserError(f"{args.measure_at_most} is not allowed with --suite {args.suite}; allowed: a count of 0 or "
                         f"more, with --suite photos", field="--measure-at-most")
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":

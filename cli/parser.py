@@ -371,7 +371,8 @@ def _bench_command(commands) -> None:
                             "factor; a wrong name lists them)")
     bench.add_argument("--measure-at-most", type=int, metavar="N",
                        help="with --suite photos: measure at most N of the scenes not yet kept in benchmarks/photos/SIZE "
-                            "in this run; the section lists the rest as not measured yet (default: all)")
+                            "in this run; the section lists the rest as not measured yet (0: the section from the kept rows alone; "
+                            "default: all)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")

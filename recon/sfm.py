@@ -191,7 +191,7 @@ def extract_features(database: Path, image_dir: Path, group: CameraGroup, option
 
     # The extractor's threads number the images as they finish, so the ids (and with them the mapper's
     # choices) changed from run to run.  The first image makes the group's camera; the rest are entered
-    # in name order on it first, and the extractor keeps an image's id.
+    # on it first, in the group's order, and the extractor keeps an image's id.
     first, *rest = group.names
     extract([first])
     if rest:  # no names would mean every image in the folder
