@@ -23,6 +23,7 @@ The table names each row's commit.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import tempfile
@@ -78,10 +79,12 @@ def section_of(size_name: str) -> str:
 
 
 def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stamp: Stamp | None = None,
-                     measure_at_most: int | None = None) -> dict:
+                     measure_at_most: int | None = None, keep_scans: Path | None = None) -> dict:
     """Every scene of the size, each measured here unless ``rows_dir`` already holds its row;
     ``stamp``: the commit and date a fresh row is recorded with (default: now); ``measure_at_most``:
-    how many missing scenes this run measures (None: all), the rest reported as not measured yet."""
+    how many missing scenes this run measures (None: all), the rest reported as not measured yet;
+    ``keep_scans``: a folder that keeps each measured scene's capture, truth, photographs and scan
+    (default: they are deleted)."""
     size = SIZES[size_name]
     stamp = stamp or stamp_now(f"python -m rebar_synth bench --suite photos --size {size_name}")
     rows, measured = [], 0
@@ -92,12 +95,24 @@ def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stam
         if row is None and measure_at_most is not None and measured >= measure_at_most:
             row = {"layout": layout, "seed": seed, "not_measured": True}
         elif row is None:
-            with tempfile.TemporaryDirectory() as tmp:
-                row = _one_scene(Path(tmp), layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
+            with _scene_folder(keep_scans, f"{layout}-{seed:06d}") as root:
+                row = _one_scene(root, layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
             keep_row(path, row)  # the report and scan errors are JSON's own types
             measured += 1
         rows.append(row)
     return {"size": size_name, "views": size.views, "resolution": size.resolution, "rows": rows}
+
+
+@contextlib.contextmanager
+def _scene_folder(keep_scans: Path | None, name: str):
+    """A fresh folder for one scene: under ``keep_scans`` when given, else one deleted afterwards."""
+    if keep_scans is None:
+        with tempfile.TemporaryDirectory() as tmp:
+            yield Path(tmp)
+        return
+    root = keep_scans / name
+    root.mkdir(parents=True)  # the command refuses a folder that holds anything already
+    yield root
 
 
 def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> dict:

@@ -402,6 +402,7 @@ def cmd_bench(args) -> int:
     if args.measure_at_most is not None and (args.suite != "photos" or args.measure_at_most < 0):
         raise UserError(f"{args.measure_at_most} is not allowed with --suite {args.suite}; allowed: a count of 0 or "
                         f"more, with --suite photos", field="--measure-at-most")
+    _check_keep_scans(args)
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -417,13 +418,23 @@ def cmd_bench(args) -> int:
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
                    scaleout_size=args.size or "full", photos_size=args.size or "full",
                    site_size=args.size or "full", front_size=args.size or "full", inspect_size=args.size or "full",
-                   measure_at_most=args.measure_at_most)
+                   measure_at_most=args.measure_at_most, keep_scans=args.keep_scans)
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
     suites.run(out, repeats=args.repeats, command=command, suites=chosen, sweep_factors=_sweep_factors(args))
     print(f"wrote {out}")
     return 0
+
+
+def _check_keep_scans(args) -> None:
+    if args.keep_scans is None:
+        return
+    if args.suite != "photos":
+        raise UserError("--keep-scans applies to --suite photos", field="--keep-scans")
+    if args.keep_scans.exists() and (not args.keep_scans.is_dir() or any(args.keep_scans.iterdir())):
+        raise UserError(f"{args.keep_scans} already holds something; allowed: a new or empty folder",
+                        field="--keep-scans")
 
 
 def _sweep_factors(args) -> tuple[str, ...]:

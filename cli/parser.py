@@ -373,6 +373,9 @@ def _bench_command(commands) -> None:
                        help="with --suite photos: measure at most N of the scenes not yet kept in benchmarks/photos/SIZE "
                             "in this run; the section lists the rest as not measured yet (0: the section from the kept rows alone; "
                             "default: all)")
+    bench.add_argument("--keep-scans", type=Path, metavar="DIR",
+                       help="with --suite photos: keep each measured scene's capture, hidden truth, photographs and "
+                            "scan under DIR/LAYOUT-SEED, to look into (DIR: a new or empty folder; default: deleted)")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")

@@ -83,6 +83,9 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
     (["bench", "--suite", "sweep", "--factor", "views"],
      "--factor: 'views' is not a factor of the sweep suite; allowed: diameter, resolution, spacing, distance"),
     (["bench", "--suite", "sfm", "--factor", "spacing"], "--factor: --factor applies to --suite sweep"),
+    (["bench", "--suite", "sfm", "--keep-scans", "kept"], "--keep-scans: --keep-scans applies to --suite photos"),
+    (["bench", "--suite", "photos", "--keep-scans", str(REPO / "tests")],
+     f"--keep-scans: {REPO / 'tests'} already holds something; allowed: a new or empty folder"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(tmp_path, args, field):
     if "--out" not in args and args[0] in ("generate", "sample") and "required" not in field:
