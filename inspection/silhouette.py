@@ -30,7 +30,12 @@ from ..common.errors import UserError
 STATIONS = 64  # per line and view: enough votes for a peak, few enough to stay cheap
 END_MARGIN = 0.08  # share of a line's length at each end left out: hooks, bends and cut ends
 PROFILE_STEP_PX = 0.25
-ALONG_PX = (-2.0, -1.0, 0.0, 1.0, 2.0)  # a profile is the mean of five, beating render and sensor noise
+# A profile is the mean of several along the bar over its own diameter: the straight outline stays put
+# while ground texture and ribs, which at a few pixels a millimetre step as hard as a dull bar's edge,
+# average out; never under a few pixels, to beat render and sensor noise where a bar is thin in the image.
+ALONG_SAMPLES = 9
+ALONG_RADII = 1.0
+MIN_ALONG_PX = 2.0
 PROFILE_REACH_RADII = 2.0  # the profile spans this many of the cloud's radius each side: room for an estimate 1.5x off
 INNER_EDGE_SHARE = 0.3  # an edge closer to the axis than this share of the smallest radius is the bar's shading
 MIN_RADIUS_PX = 2.0  # in the median view: a bar under four pixels wide blurs into its own edges' steps
@@ -276,12 +281,14 @@ def _radius_samples(axis: Axis, along: np.ndarray, view: View, image: np.ndarray
     reach = PROFILE_REACH_RADII * axis.radius_m * focal / depth  # (S,) pixels
     steps = np.arange(-1.0, 1.0 + 1e-9, PROFILE_STEP_PX / reach.max())  # shared, in units of each reach
     offsets = steps[None, :] * reach[:, None]  # (S, P) pixels across
+    along_px = np.maximum(MIN_ALONG_PX, ALONG_RADII * reach / PROFILE_REACH_RADII)[:, None] * np.linspace(
+        -1.0, 1.0, ALONG_SAMPLES)[None, :]  # (S, A)
     grid = (pixels[:, None, None, :] + offsets[:, None, :, None] * normal[:, None, None, :]
-            + np.array(ALONG_PX)[None, :, None, None] * tangent[:, None, None, :])  # (S, A, P, 2)
+            + along_px[:, :, None, None] * tangent[:, None, None, :])  # (S, A, P, 2)
     # COLMAP puts a pixel's centre at +0.5, OpenCV at the integer
     sampled = cv2.remap(image, (grid[..., 0] - 0.5).reshape(-1, len(steps)).astype(np.float32),
                         (grid[..., 1] - 0.5).reshape(-1, len(steps)).astype(np.float32), cv2.INTER_LINEAR)
-    profile = sampled.reshape(len(along), len(ALONG_PX), len(steps), 3).mean(axis=1)  # (S, P, 3)
+    profile = sampled.reshape(len(along), ALONG_SAMPLES, len(steps), 3).mean(axis=1)  # (S, P, 3)
     gradient = np.linalg.norm(np.gradient(profile, axis=1), axis=2)  # (S, P)
     inner = INNER_EDGE_SHARE * low * focal / depth
     left, left_strength = _edges(gradient, offsets, offsets < -inner[:, None])

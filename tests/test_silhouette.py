@@ -27,7 +27,7 @@ SLAB = ["--layout", "slab", "--seed", "1", "--param", "bars_x=4", "--param", "ba
         "--param", "spacing_x_m=0.12", "--param", "spacing_y_m=0.12", "--mode", "mesh", "--images", "--views", "8",
         "--distance", "0.5-0.6", "--resolution", "640x480", "--preset", "draft"]
 SMALLER = 6  # a D13 placed as D10
-OUTLINE_ERROR_MM = 1.2  # measured: 0.04 to 0.92 mm under the nominal size, over the 7 bars told apart
+OUTLINE_ERROR_MM = 1.2  # measured: 0.10 to 0.85 mm under the nominal size, over the 7 bars told apart
 
 
 @pytest.fixture(scope="module")
