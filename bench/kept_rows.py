@@ -29,5 +29,10 @@ def keep_row(path: Path | None, row: dict) -> None:
 
 
 def measured_at(row: dict) -> str:
-    """The commit and date that measured a kept row; "this run" for one measured before rows were kept."""
-    return f"`{row['commit']}`, {row['date']}" if "commit" in row else "this run"
+    """The commit and date that measured a kept row, and those that inspected its scan again where a later
+    run did; "this run" for one measured before rows were kept."""
+    if "commit" not in row:
+        return "this run"
+    again = row.get("inspected_commit")
+    later = f"; inspected again at `{again}`, {row['inspected_date']}" if again and again != row["commit"] else ""
+    return f"`{row['commit']}`, {row['date']}{later}"

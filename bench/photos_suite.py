@@ -79,12 +79,14 @@ def section_of(size_name: str) -> str:
 
 
 def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stamp: Stamp | None = None,
-                     measure_at_most: int | None = None, keep_scans: Path | None = None) -> dict:
+                     measure_at_most: int | None = None, keep_scans: Path | None = None,
+                     reinspect: Path | None = None) -> dict:
     """Every scene of the size, each measured here unless ``rows_dir`` already holds its row;
     ``stamp``: the commit and date a fresh row is recorded with (default: now); ``measure_at_most``:
     how many missing scenes this run measures (None: all), the rest reported as not measured yet;
     ``keep_scans``: a folder that keeps each measured scene's capture, truth, photographs and scan
-    (default: they are deleted)."""
+    (default: they are deleted); ``reinspect``: a folder of scenes an earlier run kept, whose kept rows
+    are inspected again on their kept scans (the reconstruction's figures and commit stay)."""
     size = SIZES[size_name]
     stamp = stamp or stamp_now(f"python -m rebar_synth bench --suite photos --size {size_name}")
     rows, measured = [], 0
@@ -92,7 +94,13 @@ def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stam
     for layout, extra, seed in tqdm(jobs, desc="bench photos", unit="scene", disable=None):
         path = rows_dir / f"{layout}-{seed:06d}.json" if rows_dir else None
         row = kept_row(path)
-        if row is None and measure_at_most is not None and measured >= measure_at_most:
+        scene = reinspect / f"{layout}-{seed:06d}" if reinspect else None
+        if row is not None and "reconstruct_s" in row and scene is not None and (scene / "scan" / "points.ply").is_file():
+            design = spec_mod.check(json.loads((scene / "truth" / "spec.json").read_text(encoding="utf-8")))
+            row = _without_inspection(row) | _inspected(scene, design) | {"inspected_commit": stamp.commit,
+                                                                           "inspected_date": stamp.date}
+            keep_row(path, row)
+        elif row is None and measure_at_most is not None and measured >= measure_at_most:
             row = {"layout": layout, "seed": seed, "not_measured": True}
         elif row is None:
             with _scene_folder(keep_scans, f"{layout}-{seed:06d}") as root:
@@ -137,13 +145,26 @@ def _one_scene(root: Path, layout: str, extra: list, seed: int, size: Size) -> d
         return row | {"failed": str(outcome)}
     row |= {"reconstruct_s": time.perf_counter() - started, "stages": details["seconds"],
             "registered": details["sfm"]["registered"], "images": len(details["images"]), "points": details["points"]}
+    return row | _inspected(root, design)
+
+
+def _inspected(root: Path, design: dict) -> dict:
+    """The report of a scene's scan against its design, as `inspect --scan SCAN` makes it, and the scan's
+    errors against the hidden truth."""
     started = time.perf_counter()
+    errors = scan_errors(root / "truth", root / "scan")
     try:
         report = inspect(design, scans.read_scan(root / "scan" / "points.ply").points,
-                         views=views_of_scan(root / "scan")).report  # as `inspect --scan SCAN` reads it
+                         views=views_of_scan(root / "scan")).report
     except Unusable as outcome:
-        return row | {"failed": f"inspect: {outcome}"} | scan_errors(truth, root / "scan")
-    return row | {"inspect_s": time.perf_counter() - started, "report": report} | scan_errors(truth, root / "scan")
+        return {"failed": f"inspect: {outcome}"} | errors
+    return {"inspect_s": time.perf_counter() - started, "report": report} | errors
+
+
+def _without_inspection(row: dict) -> dict:
+    inspection = ("inspect_s", "report")
+    return {k: v for k, v in row.items()
+            if k not in inspection and not (k == "failed" and str(v).startswith("inspect: "))}
 
 
 def photos_report(result: dict) -> str:

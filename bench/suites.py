@@ -24,10 +24,12 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         tradeoffs_dir: Path | None = None, tradeoffs_size: str = "full", executor=None,
         scaleout_size: str = "full", photos_size: str = "full", site_size: str = "full",
         front_size: str = "full", inspect_size: str = "full", sweep_factors=tuple(photogrammetry.SWEEPS),
-        measure_at_most: int | None = None, keep_scans: Path | None = None) -> None:
+        measure_at_most: int | None = None, keep_scans: Path | None = None,
+        reinspect: Path | None = None) -> None:
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were.
     ``measure_at_most``: the photos suite's cap on scenes measured in this run (None: every missing one);
-    ``keep_scans``: where the photos suite keeps each measured scene's folders (None: deleted)."""
+    ``keep_scans``: where the photos suite keeps each measured scene's folders (None: deleted);
+    ``reinspect``: scenes kept by an earlier photos run, whose rows are inspected again on their scans."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
     if "build" in suites:
@@ -46,7 +48,7 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         sections["inspect"] = inspection.inspect_report(inspection.run_inspect_suite(inspect_size))
     if "photos" in suites:
         rows = out.parent / "benchmarks" / "photos" / photos_size
-        result = photos_suite.run_photos_suite(photos_size, rows, stamp, measure_at_most, keep_scans)
+        result = photos_suite.run_photos_suite(photos_size, rows, stamp, measure_at_most, keep_scans, reinspect)
         sections[photos_suite.section_of(photos_size)] = photos_suite.photos_report(result)
     if "site" in suites:
         sections["site"] = site_suite.site_report(site_suite.run_site_suite(site_size))

@@ -418,7 +418,7 @@ def cmd_bench(args) -> int:
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
                    scaleout_size=args.size or "full", photos_size=args.size or "full",
                    site_size=args.size or "full", front_size=args.size or "full", inspect_size=args.size or "full",
-                   measure_at_most=args.measure_at_most, keep_scans=args.keep_scans)
+                   measure_at_most=args.measure_at_most, keep_scans=args.keep_scans, reinspect=args.reinspect)
         print(f"wrote the {args.suite} section of {args.out or args.benchmarks}")
         return 0
     out = args.out or EXTENSION_DIR / "BENCHMARKS.md"
@@ -428,6 +428,9 @@ def cmd_bench(args) -> int:
 
 
 def _check_keep_scans(args) -> None:
+    if args.reinspect is not None and (args.suite != "photos" or not args.reinspect.is_dir()):
+        raise UserError(f"{args.reinspect} is not allowed with --suite {args.suite}; allowed: a folder of scenes "
+                        "kept by --keep-scans, with --suite photos", field="--reinspect")
     if args.keep_scans is None:
         return
     if args.suite != "photos":

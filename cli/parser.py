@@ -376,6 +376,9 @@ def _bench_command(commands) -> None:
     bench.add_argument("--keep-scans", type=Path, metavar="DIR",
                        help="with --suite photos: keep each measured scene's capture, hidden truth, photographs and "
                             "scan under DIR/LAYOUT-SEED, to look into (DIR: a new or empty folder; default: deleted)")
+    bench.add_argument("--reinspect", type=Path, metavar="DIR",
+                       help="with --suite photos: inspect the kept scans under DIR (from --keep-scans) again, each "
+                            "row keeping its reconstruction's figures and commit; other rows stay as kept")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")

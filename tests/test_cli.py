@@ -84,6 +84,8 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
      "--factor: 'views' is not a factor of the sweep suite; allowed: diameter, resolution, spacing, distance"),
     (["bench", "--suite", "sfm", "--factor", "spacing"], "--factor: --factor applies to --suite sweep"),
     (["bench", "--suite", "sfm", "--keep-scans", "kept"], "--keep-scans: --keep-scans applies to --suite photos"),
+    (["bench", "--suite", "photos", "--reinspect", "no-such-folder"],
+     "--reinspect: no-such-folder is not allowed with --suite photos; allowed: a folder of scenes kept by --keep-scans"),
     (["bench", "--suite", "photos", "--keep-scans", str(REPO / "tests")],
      f"--keep-scans: {REPO / 'tests'} already holds something; allowed: a new or empty folder"),
 ])

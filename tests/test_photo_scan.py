@@ -278,3 +278,28 @@ def test_the_frame_error_splits_into_tilt_turn_and_origin():
     errors = frame_errors(about_z @ about_x, np.array([0.003, -0.004, 0.0]))
     assert errors == {"frame_tilt_deg": pytest.approx(0.7, abs=1e-3), "frame_turn_deg": pytest.approx(-2.0, abs=0.01),
                       "frame_origin_mm": pytest.approx(5.0)}
+
+
+def test_the_photos_bench_inspects_a_kept_scan_again_and_keeps_its_reconstruction(site, survey, tmp_path):
+    """bench --suite photos --reinspect: a scene kept by --keep-scans is inspected again at this commit; the
+    row keeps the reconstruction's figures and commit beside the inspection's."""
+    from rebar_synth.bench import photos_suite
+    from rebar_synth.bench.kept_rows import measured_at
+    from rebar_synth.bench.sections import Stamp
+
+    scene = tmp_path / "kept" / "slab-000001"  # the tiny size's one scene, as --keep-scans names it
+    shutil.copytree(site["truth"], scene / "truth")
+    shutil.copytree(survey / "2026-03-02" / "scan", scene / "scan")
+    rows = tmp_path / "rows"
+    rows.mkdir()
+    kept = json.loads((Path(__file__).parent / "data" / "photos_tiny_slab-000001.json").read_text(encoding="utf-8"))
+    (rows / "slab-000001.json").write_text(json.dumps(kept), encoding="utf-8")
+    stamp = Stamp("fedcba9", "2026-12-31", "bench", "here", "bpy")
+    row = photos_suite.run_photos_suite("tiny", rows, stamp, reinspect=tmp_path / "kept")["rows"][0]
+    assert json.loads((rows / "slab-000001.json").read_text(encoding="utf-8")) == row
+    assert {k: row[k] for k in ("commit", "date", "reconstruct_s", "stages", "points")} == {
+        k: kept[k] for k in ("commit", "date", "reconstruct_s", "stages", "points")}
+    points = PlyData.read(str(scene / "scan" / "points.ply"))["vertex"].count
+    assert row["report"]["segmentation"]["points"] == points != kept["report"]["segmentation"]["points"]
+    assert row["report"]["diameters_from"]["photographs"] == 12 and abs(row["scale_error_pct"]) < 0.5
+    assert measured_at(row) == f"`{kept['commit']}`, {kept['date']}; inspected again at `fedcba9`, 2026-12-31"
