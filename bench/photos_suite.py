@@ -92,18 +92,17 @@ def run_photos_suite(size_name: str = "full", rows_dir: Path | None = None, stam
     rows, measured = [], 0
     jobs = [(layout, extra, seed) for seed in size.seeds for layout, extra in size.scenes]
     for layout, extra, seed in tqdm(jobs, desc="bench photos", unit="scene", disable=None):
-        path = rows_dir / f"{layout}-{seed:06d}.json" if rows_dir else None
+        name = f"{layout}-{seed:06d}"
+        path = rows_dir / f"{name}.json" if rows_dir else None
         row = kept_row(path)
-        scene = reinspect / f"{layout}-{seed:06d}" if reinspect else None
-        if row is not None and "reconstruct_s" in row and scene is not None and (scene / "scan" / "points.ply").is_file():
-            design = spec_mod.check(json.loads((scene / "truth" / "spec.json").read_text(encoding="utf-8")))
-            row = _without_inspection(row) | _inspected(scene, design) | {"inspected_commit": stamp.commit,
-                                                                           "inspected_date": stamp.date}
+        scene = _kept_scene(reinspect, name)
+        if row is not None and "reconstruct_s" in row and scene is not None:
+            row = _inspected_again(row, scene, stamp)
             keep_row(path, row)
         elif row is None and measure_at_most is not None and measured >= measure_at_most:
             row = {"layout": layout, "seed": seed, "not_measured": True}
         elif row is None:
-            with _scene_folder(keep_scans, f"{layout}-{seed:06d}") as root:
+            with _scene_folder(keep_scans, name) as root:
                 row = _one_scene(root, layout, list(extra), seed, size) | {"commit": stamp.commit, "date": stamp.date}
             keep_row(path, row)  # the report and scan errors are JSON's own types
             measured += 1
@@ -161,10 +160,18 @@ def _inspected(root: Path, design: dict) -> dict:
     return {"inspect_s": time.perf_counter() - started, "report": report} | errors
 
 
-def _without_inspection(row: dict) -> dict:
-    inspection = ("inspect_s", "report")
-    return {k: v for k, v in row.items()
-            if k not in inspection and not (k == "failed" and str(v).startswith("inspect: "))}
+def _kept_scene(reinspect: Path | None, name: str) -> Path | None:
+    """The scene folder an earlier --keep-scans run left under ``reinspect``, where it holds a scan."""
+    scene = reinspect / name if reinspect else None
+    return scene if scene is not None and (scene / "scan" / "points.ply").is_file() else None
+
+
+def _inspected_again(row: dict, scene: Path, stamp: Stamp) -> dict:
+    """A kept row with its reconstruction's figures and commit, and its scene's scan inspected at ``stamp``."""
+    design = spec_mod.check(json.loads((scene / "truth" / "spec.json").read_text(encoding="utf-8")))
+    reconstruction = {k: v for k, v in row.items() if k not in ("inspect_s", "report")
+                      and not (k == "failed" and str(v).startswith("inspect: "))}
+    return reconstruction | _inspected(scene, design) | {"inspected_commit": stamp.commit, "inspected_date": stamp.date}
 
 
 def photos_report(result: dict) -> str:

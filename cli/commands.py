@@ -402,7 +402,7 @@ def cmd_bench(args) -> int:
     if args.measure_at_most is not None and (args.suite != "photos" or args.measure_at_most < 0):
         raise UserError(f"{args.measure_at_most} is not allowed with --suite {args.suite}; allowed: a count of 0 or "
                         f"more, with --suite photos", field="--measure-at-most")
-    _check_keep_scans(args)
+    _check_kept_scene_folders(args)
     executor = executor_options(args)
     if executor.kind != "local" and args.suite != "tradeoffs":
         raise UserError("--executor dask applies to --suite tradeoffs (scaleout runs both executors itself)",
@@ -427,7 +427,7 @@ def cmd_bench(args) -> int:
     return 0
 
 
-def _check_keep_scans(args) -> None:
+def _check_kept_scene_folders(args) -> None:
     if args.reinspect is not None and (args.suite != "photos" or not args.reinspect.is_dir()):
         raise UserError(f"{args.reinspect} is not allowed with --suite {args.suite}; allowed: a folder of scenes "
                         "kept by --keep-scans, with --suite photos", field="--reinspect")
