@@ -16,9 +16,8 @@ A full scene takes longer on 2 cores than most sittings allow, so each scene's r
 ``benchmarks/photos/SIZE/`` with the commit and date that measured it, and a rerun measures only
 the scenes missing there (delete a row to measure it again).  ``bench --measure-at-most N`` measures
 at most N of the missing scenes in one sitting and lists the others as not measured yet (0: the
-section again from the kept rows alone).  Scenes go
-seed by seed, every layout at each seed, so that a part-filled table already holds both layouts.
-The table names each row's commit.
+section again from the kept rows alone).  Scenes go seed by seed, every layout at each seed, so
+that a part-filled table already holds both layouts.  The table names each row's commit.
 """
 
 from __future__ import annotations
@@ -209,7 +208,10 @@ def photos_report(result: dict) -> str:
 
 
 def _sized_cell(report: dict) -> str:
-    bars = report["bars"]
+    return _sized(report["bars"])
+
+
+def _sized(bars: list[dict]) -> str:
     return f"{sum(bar['measured'] is not None for bar in bars)} of {len(bars)}"
 
 
@@ -249,7 +251,7 @@ def _findings(rows: list[dict]) -> list[str]:
             out.append(f"- {layout}: scale error {errors.mean():.2f} % mean, {errors.max():.2f} % worst over "
                        f"{len(group)} seed{'s' if len(group) > 1 else ''} (the paper: {PAPER[paper_key]:g} %); "
                        f"{sum(issues)} false issue{'' if sum(issues) == 1 else 's'} ({max(issues)} on the worst seed); "
-                       f"{sum(bar['measured'] is not None for bar in bars)} of {len(bars)} bars sized.")
+                       f"{_sized(bars)} bars sized.")
     stages = {}
     for row in done:
         for stage, seconds in row["stages"].items():

@@ -278,11 +278,11 @@ def _radius_samples(axis: Axis, along: np.ndarray, view: View, image: np.ndarray
     tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
     normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
     focal = view.camera.mean_focal_length()
-    reach = PROFILE_REACH_RADII * axis.radius_m * focal / depth  # (S,) pixels
+    radius_px = axis.radius_m * focal / depth  # (S,)
+    reach = PROFILE_REACH_RADII * radius_px
     steps = np.arange(-1.0, 1.0 + 1e-9, PROFILE_STEP_PX / reach.max())  # shared, in units of each reach
     offsets = steps[None, :] * reach[:, None]  # (S, P) pixels across
-    along_px = np.maximum(MIN_ALONG_PX, ALONG_RADII * reach / PROFILE_REACH_RADII)[:, None] * np.linspace(
-        -1.0, 1.0, ALONG_SAMPLES)[None, :]  # (S, A)
+    along_px = np.outer(np.maximum(MIN_ALONG_PX, ALONG_RADII * radius_px), np.linspace(-1.0, 1.0, ALONG_SAMPLES))
     grid = (pixels[:, None, None, :] + offsets[:, None, :, None] * normal[:, None, None, :]
             + along_px[:, :, None, None] * tangent[:, None, None, :])  # (S, A, P, 2)
     # COLMAP puts a pixel's centre at +0.5, OpenCV at the integer
