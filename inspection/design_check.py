@@ -61,6 +61,11 @@ SEEN_REACH_M = 0.05  # a design bar counts as in view where scan points lie this
 MIN_SEEN_SHARE = 0.5  # of its stations: below, a bar with no line is "not seen", not "missing"
 STEEL_REACH_M = 0.003  # past a bar's radius: scan points this close to its centreline are steel where it is
 UNRESOLVED_STEEL_SHARE = 0.7  # of its stations: a bar with no line but steel along it is there, unresolved
+# A photographed bar narrower than this (silhouette.width_px) is not resolved: dense stereo keeps under half of
+# such a bar (the resolution sweep's D13 at 4.5 px; 80 % at 6.7 px) and the cloud's circles err by pixels (a
+# 320x240 walk's D13 bars, 4.3-4.6 px wide, came out D10 to D32).  Such a bar is never called missing (it is
+# not seen) nor given another size (its size is uncertain), and the report says how to photograph it.
+MIN_RESOLVED_WIDTH_PX = 6.0
 TOLERANCE_FLAGS = {"spacing_mm": "--spacing-tolerance-mm", "spacing_ratio": "--spacing-tolerance-ratio",
                    "tie_share_of_member": "--tie-tolerance-share", "match_distance_m": "tolerances.match_distance_m"}
 
@@ -153,21 +158,23 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
         if measured is not None:
             lines.append(measured)
     laps.lap("diameters")
+    widths: dict[int, float | None] = {}
     if views:
         # the fit is recorded where auto then kept the scan's frame: the views move only with the points
         moved_by = registration["scan_to_design"] if registration["registered"] else None
-        _measure_silhouettes(lines, silhouette.in_frame(views, moved_by), chosen,
-                             lambda share: report_progress("silhouettes", 0.7 + 0.2 * share))
+        framed = silhouette.in_frame(views, moved_by)
+        _measure_silhouettes(lines, framed, chosen, lambda share: report_progress("silhouettes", 0.7 + 0.2 * share))
+        widths = {m.id: silhouette.width_px(_stations(m), 2 * m.radius, framed) for m in models}
         laps.lap("silhouettes")
     _match(lines, models, tolerances.match_distance_m)
-    bars = _bar_results(models, lines, seen, chosen)
+    bars = _bar_results(models, lines, seen, chosen, widths)
     spacings = _spacing_results(models, lines, tolerances)
     laps.lap("comparison")
     report_progress("report", 0.95)
     issues = _issues(bars, spacings, {line.id: line for line in lines})
     report = {
         "registration": registration,
-        "warnings": registration.get("warnings", []),
+        "warnings": registration.get("warnings", []) + _thin_bars_warning(bars),
         "tolerances": asdict(tolerances),
         "candidates": [name for name, _ in chosen],
         "diameters_from": _size_sources(bars, len(views)),
@@ -474,7 +481,7 @@ def _seen_shares(models, points: np.ndarray) -> dict[int, tuple[float, float]]:
     tree = cKDTree(points[:: max(1, len(points) // 400_000)])
     shares = {}
     for model in models:
-        stations = polyline(list(model.pieces), MATCH_STATION_M, 1e-4)
+        stations = _stations(model)
         if not len(stations):
             shares[model.id] = (0.0, 0.0)
             continue
@@ -484,7 +491,13 @@ def _seen_shares(models, points: np.ndarray) -> dict[int, tuple[float, float]]:
     return shares
 
 
-def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float, float]], candidates) -> list[dict]:
+def _stations(model) -> np.ndarray:
+    return polyline(list(model.pieces), MATCH_STATION_M, 1e-4)
+
+
+def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float, float]], candidates,
+                 widths: dict[int, float | None]) -> list[dict]:
+    """``widths``: each bar's width in pixels in the scan's photographs, where it keeps them."""
     results = []
     for model in models:
         mine = [line for line in lines if line.bar == model.id]
@@ -492,8 +505,12 @@ def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float,
         record = {"id": model.id, "role": model.role, "designation": model.designation,
                   "lines": [line.id for line in mine], "seen_share": round(seen_share, 3),
                   "steel_share": round(steel_share, 3)}
+        width = widths.get(model.id)
+        resolved = width is None or width >= MIN_RESOLVED_WIDTH_PX
+        if widths:
+            record["width_px"] = None if width is None else round(width, 1)
         if not mine:
-            record.update(status=_unmatched_status(seen_share, steel_share), measured=None)
+            record.update(status=_unmatched_status(seen_share, steel_share, resolved), measured=None)
         else:
             votes: dict[str, int] = {}
             for line in mine:
@@ -506,18 +523,35 @@ def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float,
                                       (name, size) for name, size in _series_of(hough)]),
                                   "points": sum(line.points for line in mine), "slices": sum(votes.values())}
             record["measured"].update(_silhouette_size(mine, candidates) or {"designation": hough, "source": "cloud"})
-            record["status"] = _diameter_status(record["measured"], model.designation)
+            record["status"] = _diameter_status(record["measured"], model.designation, resolved)
         if model.role == "chair":  # supports, not designed reinforcement: reported, never an issue
             record["status"] = "not_inspected"
         results.append(record)
     return results
 
 
-def _unmatched_status(seen_share: float, steel_share: float) -> str:
-    """A design bar no measured line matched: never in view, there but not told apart, or missing."""
+def _unmatched_status(seen_share: float, steel_share: float, resolved: bool = True) -> str:
+    """A design bar no measured line matched: never in view (or too thin in the photographs to tell),
+    there but not told apart, or missing."""
     if seen_share < MIN_SEEN_SHARE:
         return "not_seen"
-    return "unresolved" if steel_share >= UNRESOLVED_STEEL_SHARE else "missing"
+    if steel_share >= UNRESOLVED_STEEL_SHARE:
+        return "unresolved"
+    return "missing" if resolved else "not_seen"
+
+
+def _thin_bars_warning(bars: list[dict]) -> list[str]:
+    """The report's word on bars the photographs were too coarse for, with what would resolve them."""
+    judged = [bar for bar in bars if bar["role"] != "chair" and bar.get("width_px") is not None]
+    thin = [bar for bar in judged if bar["width_px"] < MIN_RESOLVED_WIDTH_PX]
+    if not thin:
+        return []
+    narrowest = min(thin, key=lambda bar: bar["width_px"])
+    short = narrowest["width_px"] / MIN_RESOLVED_WIDTH_PX
+    return [f"{len(thin)} of {len(judged)} bars are under {MIN_RESOLVED_WIDTH_PX:g} px wide in the photographs "
+            f"(narrowest: bar {narrowest['id']}, {narrowest['designation']}, {narrowest['width_px']:g} px), too thin "
+            f"to call missing or another size; photograph from {short:.0%} as far away or at {1 / short:.1f}x the "
+            "resolution"]
 
 
 def _size_sources(bars: list[dict], photographs: int) -> dict:
@@ -536,15 +570,16 @@ def _silhouette_size(lines: list[MeasuredLine], candidates) -> dict | None:
             "silhouette_mm": round(size_mm, 2), "silhouette_stations": votes.stations}
 
 
-def _diameter_status(measured: dict, designation: str) -> str:
-    """ok where the judged size is the design's.  A wrong size is an issue only where the cloud bears it out
-    too, its sections mostly voting for it and its circles naming it: the silhouettes then agree with it,
-    never stand in for it, so they can clear a bar but not accuse one alone."""
+def _diameter_status(measured: dict, designation: str, resolved: bool = True) -> str:
+    """ok where the judged size is the design's.  A wrong size is an issue only where the photographs
+    resolve the bar and the cloud bears it out too, its sections mostly voting for it and its circles
+    naming it: the silhouettes then agree with it, never stand in for it, so they can clear a bar but
+    not accuse one alone."""
     judged = measured["designation"]
     if same_size(judged, designation):
         return "ok"
-    supported = (measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE and same_size(measured["hough"], judged)
-                 and same_size(measured["lsq"], judged))
+    supported = (resolved and measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE
+                 and same_size(measured["hough"], judged) and same_size(measured["lsq"], judged))
     return "wrong_diameter" if supported else "diameter_uncertain"
 
 

@@ -177,6 +177,18 @@ def radii(axes: Sequence[Axis], views: Sequence[View], candidate_radii_m: Sequen
     return [Votes.pooled(parts) for parts in samples]
 
 
+def width_px(stations: np.ndarray, diameter_m: float, views: Sequence[View]) -> float | None:
+    """A bar's width in the photographs: the median, over every view and every station of its centreline
+    that the view's frame holds, of its diameter in pixels there; None where no view holds it."""
+    widths = []
+    for view in views:
+        pixels, depth = _project(view, stations)
+        inside = _inside(view, pixels, np.zeros(len(stations)))
+        widths.append(diameter_m * view.camera.mean_focal_length() / depth[inside])
+    widths = np.concatenate(widths) if widths else np.zeros(0)
+    return float(np.median(widths)) if len(widths) else None
+
+
 def diameter_mm(votes: Votes) -> float | None:
     """The outline's diameter: the widest peak of the votes' weighted density that holds at least
     OUTLINE_PEAK_SHARE of the highest.  None where fewer than MIN_SAMPLES stations voted, or where the

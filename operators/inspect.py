@@ -49,6 +49,15 @@ class REBAR_OT_inspect_scan(BackgroundOperator, stage="inspect"):
 
     def finished(self, context) -> str:
         settings = context.scene.rebar_synth.inspect
-        issues = show_report(Path(bpy.path.abspath(settings.report_dir)), Path(bpy.path.abspath(settings.scan_path)),
+        report = show_report(Path(bpy.path.abspath(settings.report_dir)), Path(bpy.path.abspath(settings.scan_path)),
                              *(None if value == "file" else value for value in (settings.scan_units, settings.scan_up)))
-        return f"{issues} issue{'s' if issues != 1 else ''}; see report.json and plan.png"
+        return report_status(report)
+
+
+def report_status(report: dict) -> str:
+    """The panel's one line on a report: its issues, and its warnings, which say what its issues cannot."""
+    issues, warnings = len(report["issues"]), report.get("warnings", [])
+    status = f"{issues} issue{'s' if issues != 1 else ''}"
+    if warnings:
+        status += f", {len(warnings)} warning{'s' if len(warnings) != 1 else ''} (first: {warnings[0]})"
+    return status + "; see report.json and plan.png"

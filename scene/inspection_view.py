@@ -18,8 +18,8 @@ STATUS_COLOURS = np.array([[0.55, 0.55, 0.55, 1], [0.1, 0.75, 0.2, 1], [0.9, 0.1
                           dtype=np.float32)
 
 
-def show_report(report_dir: Path, scan: Path, units: str | None = None, up: str | None = None) -> int:
-    """Show the scan coloured by the report in ``report_dir``; returns its number of issues.  The scan is
+def show_report(report_dir: Path, scan: Path, units: str | None = None, up: str | None = None) -> dict:
+    """Show the scan coloured by the report in ``report_dir``; returns the report.  The scan is
     read as the inspect command read it (the same units and up axis), so its points and statuses align."""
     report = json.loads((report_dir / "report.json").read_text(encoding="utf-8"))
     points = scans.read_scan(scans.points_file(scan), units, up).points
@@ -28,7 +28,7 @@ def show_report(report_dir: Path, scan: Path, units: str | None = None, up: str 
         matrix = np.asarray(report["registration"]["scan_to_design"])
         points = points @ matrix[:, :3].T + matrix[:, 3]
     show_points(points.astype(np.float32), status)
-    return len(report["issues"])
+    return report
 
 
 def show_points(points: np.ndarray, status: np.ndarray, seed: int = 0) -> bpy.types.Object:

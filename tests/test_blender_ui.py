@@ -161,6 +161,14 @@ def test_inspect_shows_its_stage_then_colours_the_scan(ui, own_design):
     assert len(bpy.data.objects[OBJECT_NAME].data.vertices) > 1000
 
 
+def test_the_inspect_status_names_the_reports_warnings(ui):
+    from rebar_synth.operators.inspect import report_status
+
+    thin = "7 of 8 bars are under 6 px wide in the photographs"
+    assert report_status({"issues": [{}], "warnings": [thin, "registration is poor"]}) == (
+        f"1 issue, 2 warnings (first: {thin}); see report.json and plan.png")
+
+
 def test_esc_cancels_the_inspection_and_the_panel_button_cancels_the_next(ui, tmp_path, own_design):
     bpy, settings = ui, own_design
     from rebar_synth.operators import background

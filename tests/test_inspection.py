@@ -230,7 +230,7 @@ def test_the_inspect_panel_runs_inspect_and_colours_the_scan(empty_blend, tmp_pa
         run = subprocess.run(command, capture_output=True, text=True, timeout=600)
         assert run.returncode == 0, run.stderr
         assert json.loads(progress.read_text())["stage"] == "report"
-        assert show_report(tmp_path / "report", slab_with_defects) == 4
+        assert len(show_report(tmp_path / "report", slab_with_defects)["issues"]) == 4
         mesh = bpy.data.objects[OBJECT_NAME].data
         colours = np.empty(len(mesh.vertices) * 4, np.float32)
         mesh.color_attributes["status"].data.foreach_get("color", colours)

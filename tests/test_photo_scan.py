@@ -25,6 +25,7 @@ from rebar_synth.capture import apriltag, camera_files
 from rebar_synth.capture.cameras import PHONE_EQUIVALENT_FOCAL_MM, bar_bounds
 from rebar_synth.cli.parser import parse_params
 from rebar_synth.formats import exif
+from rebar_synth.inspection import design_check
 from rebar_synth.model import layouts
 from rebar_synth.model.spec import bar_models
 from rebar_synth.pipeline.capture_plan import APRILTAG_GAP_M, APRILTAG_LIFT_M
@@ -119,7 +120,9 @@ def test_the_wrong_exif_focal_length_is_refined_towards_the_lens(survey):
 
 def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
     """At 320x240 the dense cloud holds about 500 points a bar: spacings come out within a few mm where
-    both bars are found (3 of 6, errors within 10 mm), sizes mostly too uncertain to judge.  The
+    both bars are found (3 of 6, errors within 10 mm).  The bars are 4 to 7 px wide in the photographs,
+    where the cloud's circles name sizes from D10 to D32 for a D13 and a bar can leave too few points to
+    be found: the report judges neither, says so, and so raises no issue (the slab is as designed).  The
     benchmark (bench --suite photos) measures them at a phone's resolution."""
     for visit in ("2026-03-02", "2026-03-09"):
         report = json.loads((survey / visit / "report" / "report.json").read_text())
@@ -129,8 +132,11 @@ def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
         assert len(measured) >= 2 and all(abs(s["error_mm"]) < 15 for s in measured), report["spacings"]
         sized = [bar for bar in report["bars"] if bar["measured"] is not None]
         assert len(sized) >= 4 and all(bar["measured"]["points"] > 100 for bar in sized)
-        for issue in report["issues"]:
-            assert issue["evidence"] and issue["kind"] in ("missing_bar", "wrong_diameter", "bar_spacing")
+        widths = [bar["width_px"] for bar in report["bars"]]  # measured: 4.2 to 6.4 px
+        assert all(3.5 < width < 7.5 for width in widths), widths
+        thin = sum(width < design_check.MIN_RESOLVED_WIDTH_PX for width in widths)
+        assert any(warning.startswith(f"{thin} of 8 bars are under") for warning in report["warnings"]), report
+        assert report["issues"] == [], report["issues"]
         assert (survey / visit / "report" / "plan.png").stat().st_size > 5_000
     summary = json.loads((survey / "survey.json").read_text())
     assert summary["inspected"] == ["2026-03-02", "2026-03-09"] and summary["failed"] == {}

@@ -87,3 +87,16 @@ def test_a_bar_a_size_smaller_than_designed_is_an_issue_with_its_outline_as_evid
 def test_a_scan_folder_without_a_sparse_model_has_no_photographs_to_size_by(slab, tmp_path):
     assert silhouette.views_of_scan(slab) == []  # a mesh sample: images, but no reconstruction's cameras
     assert silhouette.views_of_scan(tmp_path) == []
+
+
+def test_a_bars_width_in_the_photographs_is_its_diameter_over_depth_in_the_views_that_hold_it():
+    camera = pycolmap.Camera(model="PINHOLE", width=640, height=480, params=[800.0, 800.0, 320.0, 240.0])
+    looking_down_z = np.hstack([np.eye(3), [[0.0], [0.0], [0.0]]])
+    near, far = (silhouette.View(name, camera, looking_down_z + [[0, 0, 0, 0], [0, 0, 0, 0], [0, 0, 0, shift]],
+                                 lambda: None) for name, shift in (("near", 0.0), ("far", 1.0)))
+    stations = np.column_stack([np.linspace(-0.1, 0.1, 5), np.zeros(5), np.ones(5)])  # 1 m ahead of "near"
+    assert silhouette.width_px(stations, 0.010, [near]) == pytest.approx(8.0)
+    assert silhouette.width_px(stations, 0.010, [near, far, far]) == pytest.approx(4.0)  # 2 m from "far"
+    beside = stations + [5.0, 0.0, 0.0]  # out of frame
+    assert silhouette.width_px(np.vstack([stations, beside]), 0.010, [near]) == pytest.approx(8.0)
+    assert silhouette.width_px(beside, 0.010, [near]) is None and silhouette.width_px(stations, 0.010, []) is None
