@@ -61,11 +61,12 @@ SEEN_REACH_M = 0.05  # a design bar counts as in view where scan points lie this
 MIN_SEEN_SHARE = 0.5  # of its stations: below, a bar with no line is "not seen", not "missing"
 STEEL_REACH_M = 0.003  # past a bar's radius: scan points this close to its centreline are steel where it is
 UNRESOLVED_STEEL_SHARE = 0.7  # of its stations: a bar with no line but steel along it is there, unresolved
-# A photographed bar narrower than this (silhouette.width_px) is not resolved: dense stereo keeps under half of
-# such a bar (the resolution sweep's D13 at 4.5 px; 80 % at 6.7 px) and the cloud's circles err by pixels (a
-# 320x240 walk's D13 bars, 4.3-4.6 px wide, came out D10 to D32).  Such a bar is never called missing (it is
-# not seen) nor given another size (its size is uncertain), and the report says how to photograph it.
-MIN_RESOLVED_WIDTH_PX = 6.0
+# A photographed bar narrower than this (silhouette.width_px) whose outlines did not size it is not resolved:
+# dense stereo keeps under half of such a bar (the resolution sweep's D13 at 4.5 px; 80 % at 6.7 px) and the
+# cloud's circles err by pixels (a 320x240 walk's D13 bars, 4.2-4.6 px wide, came out D10 to D32).  Such a bar
+# is never called missing (it is not seen) nor judged a size (uncertain, right or wrong), and the report says
+# how to photograph it.  The slab default's D10 bars, 5.7 px and wider at its capture, are resolved.
+MIN_RESOLVED_WIDTH_PX = 5.0
 TOLERANCE_FLAGS = {"spacing_mm": "--spacing-tolerance-mm", "spacing_ratio": "--spacing-tolerance-ratio",
                    "tie_share_of_member": "--tie-tolerance-share", "match_distance_m": "tolerances.match_distance_m"}
 
@@ -523,7 +524,10 @@ def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float,
                                       (name, size) for name, size in _series_of(hough)]),
                                   "points": sum(line.points for line in mine), "slices": sum(votes.values())}
             record["measured"].update(_silhouette_size(mine, candidates) or {"designation": hough, "source": "cloud"})
+            resolved = resolved or record["measured"]["source"] == "silhouettes"  # its outlines measured it
             record["status"] = _diameter_status(record["measured"], model.designation, resolved)
+        if widths:
+            record["resolved"] = resolved
         if model.role == "chair":  # supports, not designed reinforcement: reported, never an issue
             record["status"] = "not_inspected"
         results.append(record)
@@ -543,15 +547,15 @@ def _unmatched_status(seen_share: float, steel_share: float, resolved: bool = Tr
 def _thin_bars_warning(bars: list[dict]) -> list[str]:
     """The report's word on bars the photographs were too coarse for, with what would resolve them."""
     judged = [bar for bar in bars if bar["role"] != "chair" and bar.get("width_px") is not None]
-    thin = [bar for bar in judged if bar["width_px"] < MIN_RESOLVED_WIDTH_PX]
+    thin = [bar for bar in judged if not bar["resolved"]]
     if not thin:
         return []
     narrowest = min(thin, key=lambda bar: bar["width_px"])
     short = narrowest["width_px"] / MIN_RESOLVED_WIDTH_PX
     return [f"{len(thin)} of {len(judged)} bars are under {MIN_RESOLVED_WIDTH_PX:g} px wide in the photographs "
-            f"(narrowest: bar {narrowest['id']}, {narrowest['designation']}, {narrowest['width_px']:g} px), too thin "
-            f"to call missing or another size; photograph from {short:.0%} as far away or at {1 / short:.1f}x the "
-            "resolution"]
+            f"and not sized by their outlines (narrowest: bar {narrowest['id']}, {narrowest['designation']}, "
+            f"{narrowest['width_px']:g} px): whether they are there and their sizes are not judged; photograph from "
+            f"{short:.0%} as far away or at {1 / short:.1f}x the resolution"]
 
 
 def _size_sources(bars: list[dict], photographs: int) -> dict:
@@ -571,14 +575,16 @@ def _silhouette_size(lines: list[MeasuredLine], candidates) -> dict | None:
 
 
 def _diameter_status(measured: dict, designation: str, resolved: bool = True) -> str:
-    """ok where the judged size is the design's.  A wrong size is an issue only where the photographs
-    resolve the bar and the cloud bears it out too, its sections mostly voting for it and its circles
-    naming it: the silhouettes then agree with it, never stand in for it, so they can clear a bar but
-    not accuse one alone."""
+    """ok where the judged size is the design's, uncertain wherever the photographs do not resolve the bar
+    (a size there is the cloud's noise, right or wrong).  A wrong size is an issue only where the cloud
+    bears it out too, its sections mostly voting for it and its circles naming it: the silhouettes then
+    agree with it, never stand in for it, so they can clear a bar but not accuse one alone."""
     judged = measured["designation"]
+    if not resolved:
+        return "diameter_uncertain"
     if same_size(judged, designation):
         return "ok"
-    supported = (resolved and measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE
+    supported = (measured["hough_vote_share"] >= MIN_DIAMETER_VOTE_SHARE
                  and same_size(measured["hough"], judged) and same_size(measured["lsq"], judged))
     return "wrong_diameter" if supported else "diameter_uncertain"
 

@@ -164,7 +164,7 @@ def test_inspect_shows_its_stage_then_colours_the_scan(ui, own_design):
 def test_the_inspect_status_names_the_reports_warnings(ui):
     from rebar_synth.operators.inspect import report_status
 
-    thin = "7 of 8 bars are under 6 px wide in the photographs"
+    thin = "5 of 8 bars are under 5 px wide in the photographs"
     assert report_status({"issues": [{}], "warnings": [thin, "registration is poor"]}) == (
         f"1 issue, 2 warnings (first: {thin}); see report.json and plan.png")
 

@@ -120,9 +120,9 @@ def test_the_wrong_exif_focal_length_is_refined_towards_the_lens(survey):
 
 def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
     """At 320x240 the dense cloud holds about 500 points a bar: spacings come out within a few mm where
-    both bars are found (3 of 6, errors within 10 mm).  The bars are 4 to 7 px wide in the photographs,
-    where the cloud's circles name sizes from D10 to D32 for a D13 and a bar can leave too few points to
-    be found: the report judges neither, says so, and so raises no issue (the slab is as designed).  The
+    both bars are found (3 of 6, errors within 10 mm).  The bars are 4 to 7 px wide in the photographs;
+    under 5 px the cloud's circles name sizes from D10 to D32 for a D13 and a bar can leave too few points
+    to be found: the report judges neither there, says so, and raises no issue (the slab is as designed).  The
     benchmark (bench --suite photos) measures them at a phone's resolution."""
     for visit in ("2026-03-02", "2026-03-09"):
         report = json.loads((survey / visit / "report" / "report.json").read_text())
@@ -134,8 +134,10 @@ def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
         assert len(sized) >= 4 and all(bar["measured"]["points"] > 100 for bar in sized)
         widths = [bar["width_px"] for bar in report["bars"]]  # measured: 4.2 to 6.4 px
         assert all(3.5 < width < 7.5 for width in widths), widths
-        thin = sum(width < design_check.MIN_RESOLVED_WIDTH_PX for width in widths)
-        assert any(warning.startswith(f"{thin} of 8 bars are under") for warning in report["warnings"]), report
+        thin = [bar for bar in report["bars"] if not bar["resolved"]]  # measured: the five under 5 px
+        assert all(bar["width_px"] < design_check.MIN_RESOLVED_WIDTH_PX for bar in thin) and len(thin) >= 3, widths
+        assert all(bar["status"] in ("not_seen", "unresolved", "diameter_uncertain") for bar in thin), thin
+        assert any(warning.startswith(f"{len(thin)} of 8 bars are under") for warning in report["warnings"]), report
         assert report["issues"] == [], report["issues"]
         assert (survey / visit / "report" / "plan.png").stat().st_size > 5_000
     summary = json.loads((survey / "survey.json").read_text())
