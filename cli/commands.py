@@ -340,7 +340,8 @@ def cmd_track(args) -> int:
     _write_json(args.out, result)
     for step in result["steps"]:
         print(f"{step['from']} -> {step['to']}: {len(step['persisting'])} persisting, {len(step['resolved'])} resolved"
-              f" ({', '.join(step['resolved']) or '-'}), {len(step['new'])} new ({', '.join(step['new']) or '-'})")
+              f" ({', '.join(step['resolved']) or '-'}), {len(step['not_checked'])} not checked"
+              f" ({', '.join(step['not_checked']) or '-'}), {len(step['new'])} new ({', '.join(step['new']) or '-'})")
     print(f"wrote {args.out}")
     return 0
 

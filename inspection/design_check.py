@@ -720,14 +720,33 @@ def _line_record(line: MeasuredLine) -> dict:
 # ---------------------------------------------------------------- tracking
 
 def track(reports: list[dict], names: list[str]) -> dict:
-    """Issues across checkpoints: for each one, its state at every checkpoint, and between
-    consecutive checkpoints which persist, which are resolved and which are new."""
+    """Issues across checkpoints: for each one, its state at every checkpoint (open, closed, or not
+    checked where that checkpoint's scan could not tell: its bar not seen or its size not judged, its
+    spacing not measured), and between consecutive checkpoints which persist, which are resolved,
+    which went unchecked and which are new."""
     keyed = [{issue["key"]: issue for issue in report["issues"]} for report in reports]
     every = sorted(set().union(*keyed), key=lambda k: (k.split(":")[0], k))
     history = [{"key": key, "kind": next(k[key]["kind"] for k in keyed if key in k),
-                "states": ["open" if key in k else "closed" for k in keyed]} for key in every]
+                "states": ["open" if key in k else "closed" if _checked(key, report) else "not_checked"
+                           for k, report in zip(keyed, reports)]} for key in every]
     steps = []
-    for (before, after), (a, b) in zip(zip(keyed, keyed[1:]), zip(names, names[1:])):
+    for (before, after), (a, b), report in zip(zip(keyed, keyed[1:]), zip(names, names[1:]), reports[1:]):
+        gone = set(before) - set(after)
         steps.append({"from": a, "to": b, "persisting": sorted(set(before) & set(after)),
-                      "resolved": sorted(set(before) - set(after)), "new": sorted(set(after) - set(before))})
+                      "resolved": sorted(k for k in gone if _checked(k, report)),
+                      "not_checked": sorted(k for k in gone if not _checked(k, report)),
+                      "new": sorted(set(after) - set(before))})
     return {"checkpoints": names, "issues": history, "steps": steps}
+
+
+def _checked(key: str, report: dict) -> bool:
+    """Whether ``report`` could tell the issue ``key``: its bar seen (and, for a size, judged), its
+    spacing measured.  A report without bars or spacings (an older one) is taken at its word."""
+    kind, _, subject = key.partition(":")
+    if kind == "spacing":
+        status = {"-".join(map(str, s["bars"])): s["status"] for s in report.get("spacings", [])}.get(subject)
+        return status != "not_measured"
+    status = {str(bar["id"]): bar["status"] for bar in report.get("bars", [])}.get(subject)
+    if kind == "missing":
+        return status != "not_seen"
+    return status not in ("not_seen", "unresolved", "missing", "diameter_uncertain")

@@ -118,6 +118,20 @@ def test_tracking_reports_the_checkpoint_1_tie_resolved_at_checkpoint_2(tmp_path
     assert result.returncode == 0, result.stderr
     step = json.loads((tmp_path / "track.json").read_text())["steps"][0]
     assert step["resolved"] == [first["issues"][0]["key"]] and step["new"] == [] and step["persisting"] == []
+    assert step["not_checked"] == []
+    # A visit whose scan did not measure that spacing (the tie out of view) cannot say it was fixed.
+    unseen = json.loads((tmp_path / "checkpoint2" / "report.json").read_text())
+    for item in unseen["spacings"]:
+        if item["bars"] == first["issues"][0]["bars"]:
+            item.update(measured_mm=None, error_mm=None, status="not_measured")
+    (tmp_path / "unseen").mkdir()
+    (tmp_path / "unseen" / "report.json").write_text(json.dumps(unseen))
+    result = run_cli("track", "--reports", str(tmp_path / "checkpoint1"), str(tmp_path / "unseen"),
+                     "--out", str(tmp_path / "track_unseen.json"))
+    assert result.returncode == 0 and "1 not checked" in result.stdout, result.stdout + result.stderr
+    tracked = json.loads((tmp_path / "track_unseen.json").read_text())
+    assert tracked["steps"][0]["not_checked"] == [first["issues"][0]["key"]] and tracked["steps"][0]["resolved"] == []
+    assert tracked["issues"][0]["states"] == ["open", "not_checked"]
 
 
 def test_a_scan_outside_the_design_frame_is_registered_first(tmp_path, slab_with_defects):
