@@ -176,7 +176,7 @@ def _inspect_commands(commands) -> None:
     ins.add_argument("--progress-file", type=Path, help=argparse.SUPPRESS)
     _scan_arguments(ins, "--scan")
 
-    tr = commands.add_parser("track", help="issues across checkpoints: persisting, resolved, new")
+    tr = commands.add_parser("track", help="issues across checkpoints: persisting, resolved, not checked, new")
     tr.add_argument("--reports", type=Path, nargs="+", required=True, help="report.json files (or folders), in time order")
     tr.add_argument("--out", type=Path, required=True, help="tracking .json")
 
