@@ -218,11 +218,16 @@ def cmd_inspect(args) -> int:
     design = load_design(args.design)
     report = _inspect_scan(design, args.design, _read_scan(args.scan, args, "--scan").points, args.scan, args.out,
                            args, args.progress_file)
-    issues = report["issues"]
-    print(f"wrote {args.out}: {len(issues)} issue{'s' if len(issues) != 1 else ''}"
-          + "".join(f"\n  {issue['message']}" for issue in issues)
-          + "".join(f"\n  warning: {warning}" for warning in report.get("warnings", [])))
+    print(f"wrote {args.out}: {_report_lines(report)}")
     return 0
+
+
+def _report_lines(report: dict) -> str:
+    """A report's issue count, then each issue's message and each warning on its own line."""
+    issues = report["issues"]
+    return (f"{len(issues)} issue{'s' if len(issues) != 1 else ''}"
+            + "".join(f"\n  {issue['message']}" for issue in issues)
+            + "".join(f"\n  warning: {warning}" for warning in report.get("warnings", [])))
 
 
 def _inspect_scan(design: dict, design_path: Path, points: np.ndarray, scan_path: Path, out: Path, args,
@@ -303,13 +308,13 @@ def cmd_survey(args) -> int:
         report = _inspect_scan(design, args.design, points, folder / "scan", folder / "report", args)
         reports.append(report)
         names.append(visit.name)
-        print(f"{visit.name}: {len(report['issues'])} issue{'s' if len(report['issues']) != 1 else ''}")
+        print(f"{visit.name}: {_report_lines(report)}")
     summary = {"visits": [v.name for v in visits], "inspected": names, "failed": failed}
     if len(reports) >= 2:
         summary["tracking"] = design_check.track(reports, names)
         for step in summary["tracking"]["steps"]:
             print(f"{step['from']} -> {step['to']}: {len(step['persisting'])} persisting, "
-                  f"{len(step['resolved'])} resolved, {len(step['new'])} new")
+                  f"{len(step['resolved'])} resolved, {len(step['not_checked'])} not checked, {len(step['new'])} new")
     _write_json(args.out / "survey.json", summary)
     print(f"wrote {args.out}: {len(names)} of {len(visits)} visits inspected")
     return EXIT_UNUSABLE if failed else 0

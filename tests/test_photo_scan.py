@@ -83,6 +83,7 @@ def survey(site) -> Path:
     result = run_cli("survey", "--design", str(site["design"]), "--visits", str(visits / "2026-03-09"),
                      str(visits / "2026-03-02"), "--out", str(out), "--apriltag-mm", TAGS, timeout=900)
     assert result.returncode == 0, result.stderr
+    (site["root"] / "survey_stdout.txt").write_text(result.stdout)
     return out
 
 
@@ -140,6 +141,8 @@ def test_each_visit_is_inspected_against_the_design_and_tracked(survey):
         assert any(warning.startswith(f"{len(thin)} of 8 bars are under") for warning in report["warnings"]), report
         assert report["issues"] == [], report["issues"]
         assert (survey / visit / "report" / "plan.png").stat().st_size > 5_000
+    printed = (survey.parent / "survey_stdout.txt").read_text()
+    assert printed.count("0 issues\n  warning: ") == 2 and "0 persisting, 0 resolved, 0 not checked, 0 new" in printed
     summary = json.loads((survey / "survey.json").read_text())
     assert summary["inspected"] == ["2026-03-02", "2026-03-09"] and summary["failed"] == {}
     assert summary["tracking"]["checkpoints"] == ["2026-03-02", "2026-03-09"]
