@@ -201,13 +201,13 @@ def photos_report(result: dict) -> str:
                      + f" | {sp['n']} of {sp['designed']} | "
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
                      + (f"{small:.1f} % ({n_small})" if small is not None else "-")
-                     + f" | {row['points']:,} | {_sized_cell(row['report'])} | {_issues_cell(row['report'])}"
+                     + f" | {row['points']:,} | {sized_cell(row['report'])} | {issues_cell(row['report'])}"
                      + f" | {row['reconstruct_s']:.0f} / {row['inspect_s']:.0f} s | {measured_at(row)} |")
     lines += ["", *_findings(rows), *_still_to_measure(rows)]
     return "\n".join(lines) + "\n"
 
 
-def _sized_cell(report: dict) -> str:
+def sized_cell(report: dict) -> str:
     return _sized(report["bars"])
 
 
@@ -215,7 +215,7 @@ def _sized(bars: list[dict]) -> str:
     return f"{sum(bar['measured'] is not None for bar in bars)} of {len(bars)}"
 
 
-def _issues_cell(report: dict) -> str:
+def issues_cell(report: dict) -> str:
     """The scenes carry no defects, so each issue the report raises is a false alarm."""
     kinds = [issue["kind"] for issue in report["issues"]]
     return f"{len(kinds)} ({', '.join(sorted(kinds))})" if kinds else "0"

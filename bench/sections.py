@@ -22,7 +22,7 @@ from .photogrammetry import SWEEPS
 
 # the sweep's introduction, then a section for each of its factors
 SUITES = ("build", "sample", "sfm", "front", "front-seeds", "sweep", *(f"sweep-{factor}" for factor in SWEEPS),
-          "inspect", "photos", "photos-quick", "photos-tiny", "site", "tradeoffs", "scaleout")
+          "inspect", "photos", "photos-quick", "photos-tiny", "photos-dense", "site", "tradeoffs", "scaleout")
 REPOSITORY = Path(__file__).resolve().parent.parent
 STAMP_PREFIX = "_Measured at commit "
 NO_STAMP = ("_This section carries no stamp: it was measured before sections were stamped, "

@@ -11,7 +11,8 @@ import os
 from pathlib import Path
 
 from ..formats.staged import write_text
-from . import build_suite, front_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout, site_suite, tradeoffs
+from . import (build_suite, dense_size_suite, front_suite, inspection, photogrammetry, photos_suite, sample_suite, scaleout,
+               site_suite, tradeoffs)
 from .sections import SUITES, Stamp, document, kept_sections, stamp_now, stamped
 
 ALL = tuple(s for s in SUITES if s not in ("tradeoffs", "scaleout", "front", "front-seeds", "photos", "site")
@@ -29,7 +30,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
     """Rerun the chosen suites; the other suites' sections of ``out`` are kept as they were.
     ``measure_at_most``: the photos suite's cap on scenes measured in this run (None: every missing one);
     ``keep_scans``: where the photos suite keeps each measured scene's folders (None: deleted);
-    ``reinspect``: scenes kept by an earlier photos run, whose rows are inspected again on their scans."""
+    ``reinspect``: scenes kept by an earlier photos run, whose rows are inspected again on their scans (photos)
+    or whose clouds are made again at smaller dense sizes (photos-dense)."""
     stamp = stamp_now(command)  # before any suite runs: the commit and tree that measured them
     sections = {}
     if "build" in suites:
@@ -50,6 +52,8 @@ def run(out: Path, repeats: int = 3, command: str = "python -m rebar_synth bench
         rows = out.parent / "benchmarks" / "photos" / photos_size
         result = photos_suite.run_photos_suite(photos_size, rows, stamp, measure_at_most, keep_scans, reinspect)
         sections[photos_suite.section_of(photos_size)] = photos_suite.photos_report(result)
+    if "photos-dense" in suites:
+        sections["photos-dense"] = dense_size_suite.dense_size_report(dense_size_suite.run_dense_size_suite(reinspect))
     if "site" in suites:
         sections["site"] = site_suite.site_report(site_suite.run_site_suite(site_size))
     if "tradeoffs" in suites:

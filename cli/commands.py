@@ -420,7 +420,7 @@ def cmd_bench(args) -> int:
                    tradeoffs_size=args.size or "full", executor=executor)
         print(f"wrote {folder / 'tradeoffs.md'} and its section of {args.benchmarks}")
         return 0
-    if args.suite in ("scaleout", "front", "photos", "site", "inspect"):
+    if args.suite in ("scaleout", "front", "photos", "photos-dense", "site", "inspect"):
         suites.run(args.benchmarks if args.out is None else args.out, command=command, suites=chosen,
                    scaleout_size=args.size or "full", photos_size=args.size or "full",
                    site_size=args.size or "full", front_size=args.size or "full", inspect_size=args.size or "full",
@@ -434,9 +434,12 @@ def cmd_bench(args) -> int:
 
 
 def _check_kept_scene_folders(args) -> None:
-    if args.reinspect is not None and (args.suite != "photos" or not args.reinspect.is_dir()):
+    if args.suite == "photos-dense" and args.reinspect is None:
+        raise UserError("--suite photos-dense makes kept scans again; allowed: --reinspect DIR, a folder of scenes "
+                        "kept by --suite photos --keep-scans", field="--reinspect")
+    if args.reinspect is not None and (args.suite not in ("photos", "photos-dense") or not args.reinspect.is_dir()):
         raise UserError(f"{args.reinspect} is not allowed with --suite {args.suite}; allowed: a folder of scenes "
-                        "kept by --keep-scans, with --suite photos", field="--reinspect")
+                        "kept by --keep-scans, with --suite photos or photos-dense", field="--reinspect")
     if args.keep_scans is None:
         return
     if args.suite != "photos":

@@ -356,16 +356,17 @@ def _bench_command(commands) -> None:
                        help="with --suite tradeoffs: the report that embeds its charts (default BENCHMARKS.md)")
     bench.add_argument("--repeats", type=int, default=3)
     bench.add_argument("--suite", choices=("all", "build", "sample", "sfm", "front", "sweep", "inspect", "photos",
-                                            "site", "tradeoffs", "scaleout"),
+                                            "photos-dense", "site", "tradeoffs", "scaleout"),
                        default="all",
                        help="build: scene build per level of detail; sample: sample stages per mode and preset; "
                             "sfm: the photogrammetric sample on the slab default; front: its resolution, render samples and "
                             "views against each other at equal time; sweep: where sfm-mvs fails; "
                             "inspect: segmentation, diameters and spacings against the truth; photos: reconstruct from "
-                            "phone-like JPEGs, then inspect, no truth used; site: false alarms and missed defects on "
+                            "phone-like JPEGs, then inspect, no truth used; photos-dense: the scans --reinspect DIR holds, "
+                            "their clouds made again at smaller dense sizes and inspected; site: false alarms and missed defects on "
                             "3 m and 6 m slabs over 8 seeds; tradeoffs: speed "
                             "against accuracy over modes, presets, views and levels of detail; scaleout: samples "
-                            "per hour, local against Dask, 1 and 2 workers, projected to more (these five not in all)")
+                            "per hour, local against Dask, 1 and 2 workers, projected to more (these six not in all)")
     bench.add_argument("--factor", action="append", metavar="F",
                        help="with --suite sweep: rerun only this factor's section (repeatable; default: every "
                             "factor; a wrong name lists them)")
@@ -378,7 +379,8 @@ def _bench_command(commands) -> None:
                             "scan under DIR/LAYOUT-SEED, to look into (DIR: a new or empty folder; default: deleted)")
     bench.add_argument("--reinspect", type=Path, metavar="DIR",
                        help="with --suite photos: inspect the kept scans under DIR (from --keep-scans) again, each "
-                            "row keeping its reconstruction's figures and commit; other rows stay as kept")
+                            "row keeping its reconstruction's figures and commit; other rows stay as kept; with "
+                            "--suite photos-dense (where it is needed): the scans to make again at smaller dense sizes")
     size = bench.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_const", const="quick", dest="size",
                       help="tradeoffs on the small scene, under 15 minutes on 2 cores")

@@ -61,7 +61,8 @@ SEEN_REACH_M = 0.05  # a design bar counts as in view where scan points lie this
 MIN_SEEN_SHARE = 0.5  # of its stations: below, a bar with no line is "not seen", not "missing"
 STEEL_REACH_M = 0.003  # past a bar's radius: scan points this close to its centreline are steel where it is
 UNRESOLVED_STEEL_SHARE = 0.7  # of its stations: a bar with no line but steel along it is there, unresolved
-# A photographed bar narrower than this (silhouette.width_px) whose outlines did not size it is not resolved:
+# A bar narrower than this in the images the cloud was made from (silhouette.width_px, times the dense step's
+# scale) whose outlines in the photographs did not size it is not resolved:
 # dense stereo keeps under half of such a bar (the resolution sweep's D13 at 4.5 px; 80 % at 6.7 px) and the
 # cloud's circles err by pixels (a 320x240 walk's D13 bars, 4.2-4.6 px wide, came out D10 to D32).  Such a bar
 # is never called missing (it is not seen) nor judged a size (uncertain, right or wrong), and the report says
@@ -160,6 +161,7 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
             lines.append(measured)
     laps.lap("diameters")
     widths: dict[int, float | None] = {}
+    dense_scale = float(np.median([view.dense_scale for view in views])) if views else 1.0
     if views:
         # the fit is recorded where auto then kept the scan's frame: the views move only with the points
         moved_by = registration["scan_to_design"] if registration["registered"] else None
@@ -168,19 +170,20 @@ def inspect(design: dict, points: np.ndarray, tolerances: Tolerances = Tolerance
         widths = {m.id: silhouette.width_px(_stations(m), 2 * m.radius, framed) for m in models}
         laps.lap("silhouettes")
     _match(lines, models, tolerances.match_distance_m)
-    bars = _bar_results(models, lines, seen, chosen, widths)
+    bars = _bar_results(models, lines, seen, chosen, widths, dense_scale)
     spacings = _spacing_results(models, lines, tolerances)
     laps.lap("comparison")
     report_progress("report", 0.95)
     issues = _issues(bars, spacings, {line.id: line for line in lines})
     report = {
         "registration": registration,
-        "warnings": registration.get("warnings", []) + _thin_bars_warning(bars),
+        "warnings": registration.get("warnings", []) + _thin_bars_warning(bars, dense_scale),
         "tolerances": asdict(tolerances),
         "candidates": [name for name, _ in chosen],
         "diameters_from": _size_sources(bars, len(views)),
         "segmentation": {"bar_instances": len(seg.scores), "line_instances": len(seg.lines),
                          "ground_points": int(seg.ground.sum()), "points": len(points)},
+        **({"cloud_image_scale": round(dense_scale, 4)} if views else {}),  # the dense step's, of the photographs
         "bars": bars,
         "spacings": spacings,
         "lines": [_line_record(line) for line in lines],
@@ -497,8 +500,9 @@ def _stations(model) -> np.ndarray:
 
 
 def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float, float]], candidates,
-                 widths: dict[int, float | None]) -> list[dict]:
-    """``widths``: each bar's width in pixels in the scan's photographs, where it keeps them."""
+                 widths: dict[int, float | None], dense_scale: float = 1.0) -> list[dict]:
+    """``widths``: each bar's width in pixels in the scan's photographs, where it keeps them; ``dense_scale``:
+    the size the cloud's dense step read them at, over theirs."""
     results = []
     for model in models:
         mine = [line for line in lines if line.bar == model.id]
@@ -507,7 +511,7 @@ def _bar_results(models, lines: list[MeasuredLine], seen: dict[int, tuple[float,
                   "lines": [line.id for line in mine], "seen_share": round(seen_share, 3),
                   "steel_share": round(steel_share, 3)}
         width = widths.get(model.id)
-        resolved = width is None or width >= MIN_RESOLVED_WIDTH_PX
+        resolved = width is None or width * dense_scale >= MIN_RESOLVED_WIDTH_PX
         if widths:
             record["width_px"] = None if width is None else round(width, 1)
         if not mine:
@@ -544,18 +548,24 @@ def _unmatched_status(seen_share: float, steel_share: float, resolved: bool = Tr
     return "missing" if resolved else "not_seen"
 
 
-def _thin_bars_warning(bars: list[dict]) -> list[str]:
-    """The report's word on bars the photographs were too coarse for, with what would resolve them."""
+def _thin_bars_warning(bars: list[dict], dense_scale: float = 1.0) -> list[str]:
+    """The report's word on bars the cloud's images were too coarse for, with what would resolve them."""
     judged = [bar for bar in bars if bar["role"] != "chair" and bar.get("width_px") is not None]
     thin = [bar for bar in judged if not bar["resolved"]]
     if not thin:
         return []
     narrowest = min(thin, key=lambda bar: bar["width_px"])
-    short = narrowest["width_px"] / MIN_RESOLVED_WIDTH_PX
-    return [f"{len(thin)} of {len(judged)} bars are under {MIN_RESOLVED_WIDTH_PX:g} px wide in the photographs "
-            f"and not sized by their outlines (narrowest: bar {narrowest['id']}, {narrowest['designation']}, "
-            f"{narrowest['width_px']:g} px): whether they are there and their sizes are not judged; photograph from "
-            f"{short:.0%} as far away or at {1 / short:.1f}x the resolution"]
+    short = narrowest["width_px"] / MIN_RESOLVED_WIDTH_PX  # in the photographs
+    where = "the photographs" if dense_scale == 1 else f"the images the cloud was made from ({dense_scale:.0%} size)"
+    if short >= 1:  # the photographs resolve it: the cloud was made too small
+        advice = f"make the cloud from {1 / (short * dense_scale):.1f}x larger images (reconstruct --max-image-size)"
+    else:
+        advice = f"photograph from {short:.0%} as far away or at {1 / short:.1f}x the resolution"
+        advice += ", and make the cloud at their full size (reconstruct --max-image-size)" if dense_scale < 1 else ""
+    return [f"{len(thin)} of {len(judged)} bars are under {MIN_RESOLVED_WIDTH_PX:g} px wide in {where} and not "
+            f"sized by their outlines (narrowest: bar {narrowest['id']}, {narrowest['designation']}, "
+            f"{narrowest['width_px'] * dense_scale:.1f} px): whether they are there and their sizes are not judged; "
+            f"{advice}"]
 
 
 def _size_sources(bars: list[dict], photographs: int) -> dict:

@@ -47,6 +47,7 @@ DENSITY_STEP_M = 0.025e-3  # the grid the votes' density is read on: well under 
 DENSITY_WIDTH_M = 0.2e-3  # about the spread of one bar's silhouettes between views
 OUTLINE_PEAK_SHARE = 0.6  # of the highest peak: a wider one this strong is the outline (diameter_mm)
 HEIC = (".heic", ".heif")
+LEGACY_DENSE_SIDE_PX = 1600  # reconstruct's --max-image-size before its scans recorded the size they used
 MIN_SAMPLES = 40  # stations per bar, over all views: fewer and the peak is not trusted
 
 
@@ -57,6 +58,7 @@ class View:
     camera: object
     cam_from_world: np.ndarray  # (3, 4)
     load: Callable[[], np.ndarray]  # the image, (H, W, 3) float32, read only when measured
+    dense_scale: float = 1.0  # the size the scan's dense step read this photograph at, over its own
 
     @property
     def centre(self) -> np.ndarray:
@@ -101,9 +103,27 @@ def views_of_scan(folder: Path) -> list[View]:
         return []
     images = folder / "images"
     record = folder / "reconstruction.json"
-    if not images.is_dir() and record.is_file():
-        images = Path(json.loads(record.read_text(encoding="utf-8")).get("images_folder", images))
-    return views_from_model(folder / "sparse", images) if images.is_dir() else []
+    details = json.loads(record.read_text(encoding="utf-8")) if record.is_file() else {}
+    if not images.is_dir():
+        images = Path(details.get("images_folder", images))
+    views = views_from_model(folder / "sparse", images) if images.is_dir() else []
+    scale = dense_scale(details) if details.get("cameras") else 1.0
+    return [View(v.name, v.camera, v.cam_from_world, v.load, scale) for v in views]
+
+
+def dense_scale(details: dict) -> float:
+    """How large reconstruct's dense step read the photographs (reconstruction.json's ``details``), as a
+    share of their size: their long side at most --max-image-size."""
+    photographs = max(max(c["width"], c["height"]) for c in details["cameras"])
+    return dense_side_px(details) / photographs
+
+
+def dense_side_px(details: dict) -> int:
+    """The long side of the images the dense step read (a scan made before it was recorded: the default
+    size then, or the photographs' own where smaller)."""
+    if "image_side_px" in details.get("dense", {}):
+        return details["dense"]["image_side_px"]
+    return min(LEGACY_DENSE_SIDE_PX, max(max(c["width"], c["height"]) for c in details["cameras"]))
 
 
 def in_frame(views: Sequence[View], world_from_scan: Sequence[Sequence[float]] | None) -> list[View]:
@@ -112,7 +132,7 @@ def in_frame(views: Sequence[View], world_from_scan: Sequence[Sequence[float]] |
         return list(views)
     motion = np.vstack([np.asarray(world_from_scan, dtype=float)[:3], [0, 0, 0, 1]])
     scan_from_world = np.linalg.inv(motion)
-    return [View(v.name, v.camera, v.cam_from_world @ scan_from_world, v.load) for v in views]
+    return [View(v.name, v.camera, v.cam_from_world @ scan_from_world, v.load, v.dense_scale) for v in views]
 
 
 def views_from_model(sparse: Path, images: Path) -> list[View]:

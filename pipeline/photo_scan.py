@@ -465,13 +465,33 @@ def _rotation_onto_z(normal: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------- dense
 
+def dense_again(scan: Path, out: Path, max_image_size: int, progress: Callable[[str], None] | None = None) -> dict:
+    """SCAN's cloud made again from its own sparse model and photographs with the dense step at another
+    ``max_image_size``, as a COLMAP user reruns the stereo on a kept model.  ``out`` gets the same sparse
+    model, the new points.ply and a reconstruction.json whose dense figures are the new run's."""
+    import pycolmap  # on use: the command line's parser imports this module and needs none of it
+
+    details = json.loads((scan / "reconstruction.json").read_text(encoding="utf-8"))
+    details["seconds"] = {k: v for k, v in details["seconds"].items() if k not in ("dense", "fusion", "write")}
+    options = dataclasses.replace(PhotoScanOptions(), max_image_size=max_image_size)
+    with staged_folder(out) as staging, tempfile.TemporaryDirectory(prefix="rebar_synth_dense_") as work:
+        images = _readable_by_colmap(Path(details["images_folder"]), Path(work) / "photos")
+        points, colors = _dense(pycolmap.Reconstruction(str(scan / "sparse")), images, Path(work), options, details,
+                                progress or (lambda what: None))
+        _write_points(staging / "points.ply", points, colors)
+        shutil.copytree(scan / "sparse", staging / "sparse")
+        details["points"] = len(points)
+        (staging / "reconstruction.json").write_text(json.dumps(details, indent=1) + "\n", encoding="utf-8")
+    return details
+
+
 def _dense(rec, images: Path, work: Path, options: PhotoScanOptions, details: dict, tell):
     """Dense points and colours; photographs larger than --max-image-size are downscaled first."""
     source, model = _downscaled(rec, images, work / "dense_images", options.max_image_size)
     backend = dense.choose_backend(options.dense_backend)
     workspace = dense.make_workspace(model, source, work / "dense")
     fused = dense.reconstruct(workspace, backend, progress=lambda k, n: tell(f"dense {k}/{n}"))
-    details["dense"] = fused.to_dict()
+    details["dense"] = fused.to_dict() | {"image_side_px": max(max(c.width, c.height) for c in model.cameras.values())}
     details["seconds"].update({"dense": fused.seconds["depth_maps"], "fusion": fused.seconds["fusion"]})
     if len(fused.points) < 1000:
         raise PhotoScanFailed(f"dense fusion kept {len(fused.points)} points, fewer than 1000: the views overlap "

@@ -86,6 +86,8 @@ def test_generate_from_a_spec_file_and_with_an_hdri_folder(tmp_path, valid_spec)
     (["bench", "--suite", "sfm", "--keep-scans", "kept"], "--keep-scans: --keep-scans applies to --suite photos"),
     (["bench", "--suite", "photos", "--reinspect", "no-such-folder"],
      "--reinspect: no-such-folder is not allowed with --suite photos; allowed: a folder of scenes kept by --keep-scans"),
+    (["bench", "--suite", "photos-dense"], "--reinspect: --suite photos-dense makes kept scans again; allowed: "
+     "--reinspect DIR"),
     (["bench", "--suite", "photos", "--keep-scans", str(REPO / "tests")],
      f"--keep-scans: {REPO / 'tests'} already holds something; allowed: a new or empty folder"),
 ])

@@ -314,3 +314,29 @@ def test_the_photos_bench_inspects_a_kept_scan_again_and_keeps_its_reconstructio
     assert row["report"]["segmentation"]["points"] == points != kept["report"]["segmentation"]["points"]
     assert row["report"]["diameters_from"]["photographs"] == 12 and abs(row["scale_error_pct"]) < 0.5
     assert measured_at(row) == f"`{kept['commit']}`, {kept['date']}; inspected again at `fedcba9`, 2026-12-31"
+
+
+def test_the_dense_size_bench_makes_a_kept_scan_again_smaller_and_inspects_both(site, survey, tmp_path):
+    """bench --suite photos-dense: the kept scan's cloud made again from its own sparse model at half the
+    photographs' size, then both inspected; a rerun inspects the remade scan without making it again."""
+    from rebar_synth.bench import dense_size_suite
+
+    scene = tmp_path / "kept" / "slab-000001"
+    shutil.copytree(site["truth"], scene / "truth")
+    shutil.copytree(survey / "2026-03-02" / "scan", scene / "scan")
+    result = dense_size_suite.run_dense_size_suite(tmp_path / "kept", sides=(160,))
+    kept, remade = result["rows"]
+    assert (kept["side_px"], remade["side_px"]) == (320, 160) and kept["scene"] == remade["scene"] == "slab-000001"
+    assert 0 < remade["points"] < kept["points"] / 2  # a quarter of the pixels
+    assert remade["report"]["diameters_from"]["photographs"] == 12  # the outlines still read the full photographs
+    # the bars are judged by their width in the cloud's images: a quarter of the pixels loses bars, not as "missing"
+    assert remade["report"]["cloud_image_scale"] == 0.5 and remade["report"]["issues"] == []
+    assert "wide in the images the cloud was made from (50% size)" in remade["report"]["warnings"][0]
+    remade_scan = scene / "scan-dense-160"
+    assert PlyData.read(str(remade_scan / "points.ply"))["vertex"].count == remade["points"]
+    assert abs(scan_errors(site["truth"], remade_scan)["scale_error_pct"]) < 0.5  # the same sparse model and frame
+    made = (remade_scan / "points.ply").stat().st_mtime_ns
+    again = dense_size_suite.run_dense_size_suite(tmp_path / "kept", sides=(160,))["rows"][1]
+    assert (remade_scan / "points.ply").stat().st_mtime_ns == made and again["dense_s"] == remade["dense_s"]
+    text = dense_size_suite.dense_size_report(result)
+    assert "| slab-000001 | 160 px |" in text and "- 160 px, 1 scene: dense and fusion" in text
