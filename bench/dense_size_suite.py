@@ -61,20 +61,27 @@ def dense_size_report(result: dict) -> str:
              "sparse model with the dense step at a smaller size, and inspects every cloud with no truth used "
              "(the outlines are read in the full-size photographs either way).  The dense and fusion seconds "
              "are those of the run that made the cloud; the scenes carry no defects, so every issue is false.", "",
-             "| scene | dense images (long side) | dense / fusion s | points | spacings measured | spacing ME / MAE / MRE "
-             "| D25-D32 | D10-D13 | bars sized | issues | inspect s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| scene | dense images (long side) | dense / fusion s | points | lines off their bars (median) "
+             "| spacings measured | spacing ME / MAE / MRE | D25-D32 | D10-D13 | bars sized | issues | inspect s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in result["rows"]:
         sp = spacing_errors([row])
         large, n_large = diameter_accuracy([row], *LARGE_MM)
         small, n_small = diameter_accuracy([row], *SMALL_MM)
         lines.append(f"| {row['scene']} | {row['side_px']} px | {row['dense_s']:.0f} / {row['fusion_s']:.0f} | "
-                     f"{row['points']:,} | {sp['n']} of {sp['designed']} | "
+                     f"{row['points']:,} | {_line_offset_mm(row['report']):.1f} mm | {sp['n']} of {sp['designed']} | "
                      + (f"{sp['me']:.2f} / {sp['mae']:.2f} mm / {sp['mre']:.2f} %" if sp["n"] else "-") + " | "
                      + (f"{large:.1f} % ({n_large})" if large is not None else "-") + " | "
                      + (f"{small:.1f} % ({n_small})" if small is not None else "-")
                      + f" | {sized_cell(row['report'])} | {issues_cell(row['report'])} | {row['inspect_s']:.0f} |")
     return "\n".join(lines + ["", *_findings(result["rows"])]) + "\n"
+
+
+def _line_offset_mm(report: dict) -> float:
+    """The median distance of the measured lines from the design bars they matched: how well the cloud's
+    line fits sit on the bars, which the spacings inherit."""
+    return float(np.median([line["match_distance_mm"] for line in report["lines"]
+                            if line["match_distance_mm"] is not None] or [np.nan]))
 
 
 def _findings(rows: list[dict]) -> list[str]:
@@ -89,6 +96,7 @@ def _findings(rows: list[dict]) -> list[str]:
         issues = sum(len(row["report"]["issues"]) for row in group)
         out.append(f"- {side} px, {len(group)} scene{'s' if len(group) != 1 else ''}: dense and fusion "
                    f"{seconds:.0f} s a scene" + (f" ({share:.0%} of {largest} px's)" if side != largest and share else "")
+                   + f"; lines {np.median([_line_offset_mm(row['report']) for row in group]):.1f} mm off their bars"
                    + (f"; spacing MAE {sp['mae']:.2f} mm over {sp['n']} of {sp['designed']} spacings" if sp["n"] else "")
                    + f"; {issues} false issue{'' if issues == 1 else 's'}.")
     return out
