@@ -736,27 +736,33 @@ def track(reports: list[dict], names: list[str]) -> dict:
     which went unchecked and which are new."""
     keyed = [{issue["key"]: issue for issue in report["issues"]} for report in reports]
     every = sorted(set().union(*keyed), key=lambda k: (k.split(":")[0], k))
+    unchecked = [_unchecked(every, report) for report in reports]
     history = [{"key": key, "kind": next(k[key]["kind"] for k in keyed if key in k),
-                "states": ["open" if key in k else "closed" if _checked(key, report) else "not_checked"
-                           for k, report in zip(keyed, reports)]} for key in every]
+                "states": ["open" if key in k else "not_checked" if key in blind else "closed"
+                           for k, blind in zip(keyed, unchecked)]} for key in every]
     steps = []
-    for (before, after), (a, b), report in zip(zip(keyed, keyed[1:]), zip(names, names[1:]), reports[1:]):
+    for (before, after), (a, b), blind in zip(zip(keyed, keyed[1:]), zip(names, names[1:]), unchecked[1:]):
         gone = set(before) - set(after)
         steps.append({"from": a, "to": b, "persisting": sorted(set(before) & set(after)),
-                      "resolved": sorted(k for k in gone if _checked(k, report)),
-                      "not_checked": sorted(k for k in gone if not _checked(k, report)),
+                      "resolved": sorted(gone - blind), "not_checked": sorted(gone & blind),
                       "new": sorted(set(after) - set(before))})
     return {"checkpoints": names, "issues": history, "steps": steps}
 
 
-def _checked(key: str, report: dict) -> bool:
-    """Whether ``report`` could tell the issue ``key``: its bar seen (and, for a size, judged), its
-    spacing measured.  A report without bars or spacings (an older one) is taken at its word."""
+def _unchecked(keys: list[str], report: dict) -> set[str]:
+    """The issue keys ``report`` could not tell.  A report without bars or spacings (an older one) is
+    taken at its word."""
+    spacings = {"-".join(map(str, s["bars"])): s["status"] for s in report.get("spacings", [])}
+    bars = {str(bar["id"]): bar["status"] for bar in report.get("bars", [])}
+    return {key for key in keys if not _told(key, spacings, bars)}
+
+
+def _told(key: str, spacings: dict[str, str], bars: dict[str, str]) -> bool:
+    """Whether a report with these spacing and bar statuses could tell the issue ``key``: its bar seen
+    (and, for a size, judged), its spacing measured."""
     kind, _, subject = key.partition(":")
     if kind == "spacing":
-        status = {"-".join(map(str, s["bars"])): s["status"] for s in report.get("spacings", [])}.get(subject)
-        return status != "not_measured"
-    status = {str(bar["id"]): bar["status"] for bar in report.get("bars", [])}.get(subject)
+        return spacings.get(subject) != "not_measured"
     if kind == "missing":
-        return status != "not_seen"
-    return status not in ("not_seen", "unresolved", "missing", "diameter_uncertain")
+        return bars.get(subject) != "not_seen"
+    return bars.get(subject) not in ("not_seen", "unresolved", "missing", "diameter_uncertain")

@@ -106,16 +106,15 @@ def views_of_scan(folder: Path) -> list[View]:
     details = json.loads(record.read_text(encoding="utf-8")) if record.is_file() else {}
     if not images.is_dir():
         images = Path(details.get("images_folder", images))
-    views = views_from_model(folder / "sparse", images) if images.is_dir() else []
-    scale = dense_scale(details) if details.get("cameras") else 1.0
-    return [View(v.name, v.camera, v.cam_from_world, v.load, scale) for v in views]
+    if not images.is_dir():
+        return []
+    return views_from_model(folder / "sparse", images, dense_scale(details) if details.get("cameras") else 1.0)
 
 
 def dense_scale(details: dict) -> float:
     """How large reconstruct's dense step read the photographs (reconstruction.json's ``details``), as a
     share of their size: their long side at most --max-image-size."""
-    photographs = max(max(c["width"], c["height"]) for c in details["cameras"])
-    return dense_side_px(details) / photographs
+    return dense_side_px(details) / _photograph_side_px(details)
 
 
 def dense_side_px(details: dict) -> int:
@@ -123,7 +122,11 @@ def dense_side_px(details: dict) -> int:
     size then, or the photographs' own where smaller)."""
     if "image_side_px" in details.get("dense", {}):
         return details["dense"]["image_side_px"]
-    return min(LEGACY_DENSE_SIDE_PX, max(max(c["width"], c["height"]) for c in details["cameras"]))
+    return min(LEGACY_DENSE_SIDE_PX, _photograph_side_px(details))
+
+
+def _photograph_side_px(details: dict) -> int:
+    return max(max(c["width"], c["height"]) for c in details["cameras"])
 
 
 def in_frame(views: Sequence[View], world_from_scan: Sequence[Sequence[float]] | None) -> list[View]:
@@ -135,8 +138,9 @@ def in_frame(views: Sequence[View], world_from_scan: Sequence[Sequence[float]] |
     return [View(v.name, v.camera, v.cam_from_world @ scan_from_world, v.load, v.dense_scale) for v in views]
 
 
-def views_from_model(sparse: Path, images: Path) -> list[View]:
-    """The posed images of a COLMAP model whose files are in ``images``; those missing are left out."""
+def views_from_model(sparse: Path, images: Path, scale: float = 1.0) -> list[View]:
+    """The posed images of a COLMAP model whose files are in ``images``; those missing are left out.
+    ``scale``: the size the dense step read them at (View.dense_scale)."""
     import pycolmap  # only where a scan has its photographs
 
     model = pycolmap.Reconstruction(str(sparse))
@@ -145,7 +149,7 @@ def views_from_model(sparse: Path, images: Path) -> list[View]:
         path = _image_file(images, image.name)
         if path is not None and image.has_pose:
             views.append(View(image.name, model.cameras[image.camera_id], image.cam_from_world().matrix(),
-                              _loader(path)))
+                              _loader(path), scale))
     return views
 
 

@@ -473,7 +473,7 @@ def dense_again(scan: Path, out: Path, max_image_size: int, progress: Callable[[
 
     details = json.loads((scan / "reconstruction.json").read_text(encoding="utf-8"))
     details["seconds"] = {k: v for k, v in details["seconds"].items() if k not in ("dense", "fusion", "write")}
-    options = dataclasses.replace(PhotoScanOptions(), max_image_size=max_image_size)
+    options = PhotoScanOptions(max_image_size=max_image_size)
     with staged_folder(out) as staging, tempfile.TemporaryDirectory(prefix="rebar_synth_dense_") as work:
         images = _readable_by_colmap(Path(details["images_folder"]), Path(work) / "photos")
         points, colors = _dense(pycolmap.Reconstruction(str(scan / "sparse")), images, Path(work), options, details,
